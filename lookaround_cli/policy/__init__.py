@@ -1,0 +1,1 @@
+"""lookaround_cli.policy"""
