@@ -37,8 +37,15 @@ def _root(
 
 
 def _register() -> None:
-    # Imported here so that every command module can import ``app`` from this module.
-    from lookaround_cli.cli import info_cmd, ingest_cmd  # noqa: F401
+    """Import every ``lookaround_cli/cli/*_cmd.py``; each adds its command(s) to ``app`` on import."""
+    import importlib
+    import pkgutil
+
+    import lookaround_cli.cli as pkg
+
+    for mod in sorted(m.name for m in pkgutil.iter_modules(pkg.__path__)):
+        if mod.endswith("_cmd"):
+            importlib.import_module(f"lookaround_cli.cli.{mod}")
 
 
 def main(argv: list[str] | None = None) -> int:
