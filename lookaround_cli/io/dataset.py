@@ -365,6 +365,13 @@ class DatasetWriter:
         self.count += 1
         return rec
 
+    def iter_written(self) -> Iterator[dict]:
+        """The frame lines written so far (as dicts), in order."""
+        self._frames.flush()
+        with open(self.tmp / "frames.jsonl") as f:
+            for line in f:
+                yield json.loads(line)
+
     def write_annotations(self, name: str, coco: dict) -> Path:
         """Write a COCO JSON file under ``annotations/NAME.json``."""
         path = self.tmp / "annotations" / f"{name}.json"

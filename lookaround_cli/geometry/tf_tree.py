@@ -1,0 +1,208 @@
+"""A TF tree (like ROS tf2) over a whole log: static and dynamic edges, lookups at any stamp.
+
+Edges are ``T_parent_child``. Static edges hold for all time. Dynamic edges are interpolated
+between their samples (translation linearly, rotation by slerp) and are **never extrapolated**:
+a lookup outside an edge's sample span fails with a reason. Each frame has at most one parent
+(as in tf2); a second parent for the same child is reported as a conflict.
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.spatial.transform import Rotation, Slerp
+
+from lookaround_cli.geometry.se3 import invert
+
+
+class TfLookupError(LookupError):
+    """A transform cannot be computed; ``str(e)`` says why (no path, would extrapolate...).
+
+    Attributes:
+        retry: True when more TF data later in the log could still make the lookup succeed
+            (frame not seen yet, stamp after the last sample so far); False when it never can
+            (stamp before an edge's first sample, a gap).
+    """
+
+    def __init__(self, message: str, retry: bool = False) -> None:
+        super().__init__(message)
+        self.retry = retry
+
+
+@dataclass
+class _DynamicEdge:
+    stamps: np.ndarray  # (N,) int64 sorted
+    T: np.ndarray       # (N, 4, 4)
+
+
+class TfTree:
+    """Collects TF samples, then answers ``lookup(target, source, stamp_ns)``.
+
+    Usage: call :meth:`add` for every sample (any order), then lookups. Adding after a lookup is
+    allowed; arrays are re-sorted lazily.
+
+    Args:
+        max_gap_ns: dynamic edges whose neighbouring samples around the query are further apart than
+            this are treated as a gap (no interpolation across dropouts). None disables the check.
+    """
+
+    def __init__(self, max_gap_ns: int | None = None) -> None:
+        self.max_gap_ns = max_gap_ns
+        self._static: dict[str, tuple[str, np.ndarray]] = {}
+        self._dyn_samples: dict[str, tuple[str, list[int], list[np.ndarray]]] = {}
+        self._dyn: dict[str, _DynamicEdge] = {}
+        self._dirty: set[str] = set()
+        self.conflicts: dict[str, set[str]] = defaultdict(set)
+
+    # ---- building -----------------------------------------------------------------------------
+    def add(self, parent: str, child: str, T: np.ndarray, stamp_ns: int, static: bool) -> None:
+        """Add one sample of edge ``parent -> child`` (``T`` is (4, 4) ``T_parent_child``)."""
+        parent, child = parent.lstrip("/"), child.lstrip("/")
+        if not parent or not child or parent == child:
+            return
+        known = self._parent_of(child)
+        if known is not None and known != parent:
+            self.conflicts[child].update({known, parent})
+            return
+        if static:
+            self._static[child] = (parent, np.asarray(T, dtype=np.float64))
+            self._dyn_samples.pop(child, None)
+            self._dyn.pop(child, None)
+            return
+        if child in self._static:
+            return
+        entry = self._dyn_samples.setdefault(child, (parent, [], []))
+        entry[1].append(int(stamp_ns))
+        entry[2].append(np.asarray(T, dtype=np.float64))
+        self._dirty.add(child)
+
+    def _parent_of(self, child: str) -> str | None:
+        if child in self._static:
+            return self._static[child][0]
+        if child in self._dyn_samples:
+            return self._dyn_samples[child][0]
+        return None
+
+    def _edge(self, child: str) -> _DynamicEdge:
+        if child in self._dirty or child not in self._dyn:
+            _, st, Ts = self._dyn_samples[child]
+            stamps = np.asarray(st, dtype=np.int64)
+            order = np.argsort(stamps, kind="stable")
+            stamps, T = stamps[order], np.stack(Ts)[order]
+            # Duplicate stamps: keep the last sample received.
+            keep = np.r_[stamps[1:] != stamps[:-1], True]
+            self._dyn[child] = _DynamicEdge(stamps[keep], T[keep])
+            self._dirty.discard(child)
+        return self._dyn[child]
+
+    # ---- queries ------------------------------------------------------------------------------
+    @property
+    def frames(self) -> set[str]:
+        """All frame names seen."""
+        out: set[str] = set()
+        for child, (parent, _) in self._static.items():
+            out |= {child, parent}
+        for child, (parent, _, _) in self._dyn_samples.items():
+            out |= {child, parent}
+        return out
+
+    def parent(self, frame: str) -> str | None:
+        """The parent of ``frame`` or None for a root / unknown frame."""
+        return self._parent_of(frame.lstrip("/"))
+
+    def is_static(self, frame: str) -> bool:
+        """Whether the edge from ``frame`` to its parent is static."""
+        return frame.lstrip("/") in self._static
+
+    def chain_to_root(self, frame: str) -> list[str]:
+        """``[frame, parent, grandparent, ..., root]``."""
+        chain = [frame.lstrip("/")]
+        while (p := self._parent_of(chain[-1])) is not None:
+            if p in chain:  # a cycle would loop forever; report it as a conflict
+                self.conflicts[p].add(chain[-1])
+                break
+            chain.append(p)
+        return chain
+
+    def root(self, frame: str) -> str:
+        """The root of the tree ``frame`` belongs to."""
+        return self.chain_to_root(frame)[-1]
+
+    def span(self, frame: str) -> tuple[int, int] | None:
+        """Intersection of the sample spans of the dynamic edges from ``frame`` to its root (ns).
+
+        Returns None when the chain is fully static (valid for all time).
+        """
+        lo, hi, any_dyn = -(2**62), 2**62, False
+        for f in self.chain_to_root(frame)[:-1]:
+            if f in self._static:
+                continue
+            e = self._edge(f)
+            lo, hi, any_dyn = max(lo, int(e.stamps[0])), min(hi, int(e.stamps[-1])), True
+        return (lo, hi) if any_dyn else None
+
+    def _edge_at(self, child: str, stamp_ns: int) -> np.ndarray:
+        if child in self._static:
+            return self._static[child][1]
+        e = self._edge(child)
+        parent = self._dyn_samples[child][0]
+        if stamp_ns < e.stamps[0] or stamp_ns > e.stamps[-1]:
+            raise TfLookupError(
+                f"{parent} -> {child}: stamp {stamp_ns * 1e-9:.3f} s is outside its samples "
+                f"[{e.stamps[0] * 1e-9:.3f}, {e.stamps[-1] * 1e-9:.3f}] s (no extrapolation)",
+                retry=stamp_ns > e.stamps[-1])
+        i = int(np.searchsorted(e.stamps, stamp_ns, side="left"))
+        if e.stamps[i] == stamp_ns:
+            return e.T[i]
+        t0, t1 = int(e.stamps[i - 1]), int(e.stamps[i])
+        if self.max_gap_ns is not None and t1 - t0 > self.max_gap_ns:
+            raise TfLookupError(f"{parent} -> {child}: gap of {(t1 - t0) * 1e-9:.2f} s in its samples around {stamp_ns * 1e-9:.3f} s")
+        a = (stamp_ns - t0) / (t1 - t0)
+        out = np.eye(4)
+        rots = Rotation.from_matrix(e.T[i - 1:i + 1, :3, :3])
+        out[:3, :3] = Slerp([0.0, 1.0], rots)([a]).as_matrix()[0]
+        out[:3, 3] = (1 - a) * e.T[i - 1, :3, 3] + a * e.T[i, :3, 3]
+        return out
+
+    def _to_root(self, frame: str, stamp_ns: int) -> tuple[str, np.ndarray]:
+        """``(root, T_root_frame)`` at ``stamp_ns``."""
+        T = np.eye(4)
+        chain = self.chain_to_root(frame)
+        for f in chain[:-1]:
+            T = self._edge_at(f, stamp_ns) @ T
+        return chain[-1], T
+
+    def lookup(self, target: str, source: str, stamp_ns: int) -> np.ndarray:
+        """``T_target_source`` at ``stamp_ns`` (maps source-frame points into the target frame).
+
+        Raises:
+            TfLookupError: if the frames are unknown, not connected, or a dynamic edge on the
+                path would need extrapolation.
+        """
+        target, source = target.lstrip("/"), source.lstrip("/")
+        known = self.frames
+        for f in (target, source):
+            if f not in known:
+                raise TfLookupError(f"frame {f!r} never appears in TF", retry=True)
+        # Only walk to the lowest common ancestor so that unrelated edges above it cannot fail.
+        ct, cs = self.chain_to_root(target), self.chain_to_root(source)
+        common = next((f for f in cs if f in set(ct)), None)
+        if common is None:
+            raise TfLookupError(
+                f"TF frames {source!r} (root {cs[-1]!r}) and {target!r} (root {ct[-1]!r}) are not connected", retry=True)
+        T_common_source = np.eye(4)
+        for f in cs[: cs.index(common)]:
+            T_common_source = self._edge_at(f, stamp_ns) @ T_common_source
+        T_common_target = np.eye(4)
+        for f in ct[: ct.index(common)]:
+            T_common_target = self._edge_at(f, stamp_ns) @ T_common_target
+        return invert(T_common_target) @ T_common_source
+
+    def describe(self) -> str:
+        """A one-line-per-tree text of the frames (for error messages and ``info``)."""
+        roots: dict[str, list[str]] = defaultdict(list)
+        for f in sorted(self.frames):
+            roots[self.root(f)].append(f)
+        return "; ".join(f"{r}: {', '.join(fs)}" for r, fs in roots.items())

@@ -1,0 +1,453 @@
+"""Ingest of robot logs (ROS 1/2 bags, MCAP) into the canonical dataset, in one streaming pass.
+
+The pass reads the chosen colour, depth, camera-info, TF and pose topics in log-time order:
+
+1. colour and depth are paired by header stamp (:class:`~lookaround_cli.io.pairing.StampPairer`);
+2. each pair waits (bounded) until the TF / pose data around its stamp has arrived, then gets
+   ``T_world_cam`` by interpolation — never extrapolation — or is dropped with a reason;
+3. frames are decoded, undistorted if needed, encoded in a thread pool and written in order.
+
+Memory is bounded by the pairing and pose-wait windows, whatever the log size.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter, deque
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import cv2
+import numpy as np
+
+from lookaround_cli.errors import InputError
+from lookaround_cli.geometry.camera import Intrinsics
+from lookaround_cli.geometry.distortion import Undistorter
+from lookaround_cli.geometry.se3 import invert
+from lookaround_cli.geometry.tf_tree import TfLookupError, TfTree
+from lookaround_cli.io.dataset import DatasetWriter, encode_depth_png
+from lookaround_cli.io.image_codecs import decode_color, decode_depth
+from lookaround_cli.io.messages import CameraInfoMsg, ImageMsg, LogReader, PoseMsg, TopicInfo, TransformMsg
+from lookaround_cli.io.pairing import StampPairer
+from lookaround_cli.io.topic_select import TopicChoice
+
+S = 1_000_000_000
+
+
+@dataclass
+class LogIngestConfig:
+    """Options of a log ingest (CLI: ``lookaround ingest``).
+
+    Attributes:
+        sync_tolerance_ms: max colour/depth header-stamp difference for a pair.
+        stride: keep every n-th pair.
+        start_s, end_s: window in seconds from the first colour stamp (None: unbounded).
+        max_frames: stop after this many written frames.
+        episode: episode name (default: the log's name).
+        fixed_frame: world frame for TF poses (default: the root of the camera's TF tree).
+        camera_frame: override the images' header frame_id.
+        pose_frame: body frame a PoseStamped/PoseInFrame topic gives the pose of (default: the top
+            of the camera's static TF chain, e.g. base_link; the camera itself when there is none).
+        tf_wait_s: how long (log time) a frame may wait for TF samples after its stamp.
+        tf_max_gap_s: do not interpolate across dynamic-TF gaps longer than this (None: no check).
+        undistort: remove lens distortion given in the camera info (else refuse distorted data).
+        intrinsics: user intrinsics (used when the log has no camera info, or to override it).
+        rgb_format, jpeg_quality: colour image encoding in the dataset.
+        workers: encoder threads.
+    """
+
+    sync_tolerance_ms: float = 5.0
+    stride: int = 1
+    start_s: float | None = None
+    end_s: float | None = None
+    max_frames: int | None = None
+    episode: str | None = None
+    fixed_frame: str | None = None
+    camera_frame: str | None = None
+    pose_frame: str | None = None
+    tf_wait_s: float = 5.0
+    tf_max_gap_s: float | None = None
+    undistort: bool = True
+    intrinsics: Intrinsics | None = None
+    rgb_format: str = "jpg"
+    jpeg_quality: int = 95
+    workers: int = 2
+
+
+@dataclass
+class LogIngestStats:
+    """What an ingest did (printed as the summary, stored in ``dataset.json``)."""
+
+    written: int = 0
+    colour_messages: int = 0
+    depth_messages: int = 0
+    dropped: Counter = field(default_factory=Counter)
+    first_stamp_ns: int | None = None
+    last_stamp_ns: int | None = None
+    path_length_m: float = 0.0
+    depth_min_m: float = math.inf
+    depth_max_m: float = 0.0
+    depth_medians: list[float] = field(default_factory=list)
+    world_frame: str = ""
+    camera_frame: str = ""
+    undistorted: bool = False
+    warnings: list[str] = field(default_factory=list)
+
+    def to_json(self) -> dict:
+        return {
+            "written": self.written, "colour_messages": self.colour_messages, "depth_messages": self.depth_messages,
+            "dropped": dict(self.dropped), "first_stamp_ns": self.first_stamp_ns, "last_stamp_ns": self.last_stamp_ns,
+            "duration_s": ((self.last_stamp_ns - self.first_stamp_ns) * 1e-9) if self.written else 0.0,
+            "path_length_m": round(self.path_length_m, 4),
+            "depth_min_m": None if not self.written else round(self.depth_min_m, 4),
+            "depth_median_m": None if not self.depth_medians else round(float(np.median(self.depth_medians)), 4),
+            "depth_max_m": None if not self.written else round(self.depth_max_m, 4),
+            "world_frame": self.world_frame, "camera_frame": self.camera_frame, "undistorted": self.undistorted,
+            "warnings": self.warnings,
+        }
+
+
+def intrinsics_from_info(info: CameraInfoMsg, where: str) -> Intrinsics:
+    """Intrinsics from a camera-info message; NaN/zero values raise InputError naming the topic."""
+    K = np.asarray(info.K, dtype=np.float64)
+    if K.size != 9:
+        raise InputError(f"{where}: camera info K has {K.size} values, expected 9")
+    intr = Intrinsics.from_K(K, info.width, info.height)
+    try:
+        return intr.validate(where)
+    except ValueError as e:
+        raise InputError(f"{e}; pass --intrinsics or --fx/--fy/--cx/--cy to give them yourself") from None
+
+
+class _PoseResolver:
+    """Gives ``T_world_cam`` at a stamp from TF, or from a pose topic + static TF."""
+
+    def __init__(self, choice: TopicChoice, cfg: LogIngestConfig, tf: TfTree) -> None:
+        self.tf = tf
+        self.cfg = cfg
+        self.use_topic = choice.pose_source != "tf"
+        self.pose_tree = TfTree(max_gap_ns=tf.max_gap_ns)
+        self.pose_world: str | None = None
+        self.pose_child: str | None = None  # None: PoseStamped-like, body decided at lookup
+
+    def add_pose(self, msg: PoseMsg) -> None:
+        self.pose_world = self.pose_world or msg.frame_id.lstrip("/") or "world"
+        self.pose_child = msg.child_frame_id.lstrip("/") if msg.child_frame_id else None
+        self.pose_tree.add(self.pose_world, "__pose_body__", msg.T, msg.stamp_ns, static=False)
+
+    def world_frame(self, camera: str) -> str:
+        if self.use_topic:
+            return self.pose_world or "world"
+        if self.cfg.fixed_frame:
+            return self.cfg.fixed_frame.lstrip("/")
+        chain = self.tf.chain_to_root(camera)
+        return chain[-1]
+
+    def _body(self, camera: str) -> str:
+        if self.pose_child:
+            return self.pose_child
+        if self.cfg.pose_frame:
+            return self.cfg.pose_frame.lstrip("/")
+        chain = self.tf.chain_to_root(camera)
+        top = camera
+        for f in chain[:-1]:
+            if not self.tf.is_static(f):
+                break
+            top = self.tf.parent(f) or top
+        return top
+
+    def lookup(self, camera: str, stamp_ns: int) -> np.ndarray:
+        if not self.use_topic:
+            return self.tf.lookup(self.world_frame(camera), camera, stamp_ns)
+        if self.pose_world is None:
+            raise TfLookupError("no pose message yet", retry=True)
+        T_world_body = self.pose_tree.lookup(self.pose_world, "__pose_body__", stamp_ns)
+        body = self._body(camera)
+        if body == camera:
+            return T_world_body
+        return T_world_body @ self.tf.lookup(body, camera, stamp_ns)
+
+
+@dataclass
+class _Pending:
+    colour: ImageMsg
+    depth: ImageMsg
+
+
+def _encode(c: ImageMsg, d: ImageMsg, und: Undistorter | None, intr: Intrinsics, cfg: LogIngestConfig
+            ) -> tuple[bytes, str, bytes, np.ndarray]:
+    rgb = decode_color(c)
+    depth = decode_depth(d)
+    if rgb.shape[:2] != (intr.height, intr.width):
+        raise InputError(f"{c.topic}: image is {rgb.shape[1]}x{rgb.shape[0]} but its camera info says {intr.width}x{intr.height}")
+    if depth.shape != rgb.shape[:2]:
+        raise InputError(
+            f"{d.topic}: depth is {depth.shape[1]}x{depth.shape[0]} but colour {c.topic} is {rgb.shape[1]}x{rgb.shape[0]}: "
+            "depth is not registered to colour; record aligned depth (e.g. realsense align_depth:=true, "
+            ".../aligned_depth_to_color/image_raw; Azure Kinect depth_to_rgb) or choose it with --depth-topic")
+    if und is not None and und.needed:
+        rgb, depth = und.color(rgb), und.depth(depth)
+    ext = cfg.rgb_format
+    params = [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality] if ext == "jpg" else [cv2.IMWRITE_PNG_COMPRESSION, 1]
+    ok, buf = cv2.imencode(f".{ext}", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), params)
+    if not ok:
+        raise RuntimeError("colour encoding failed")
+    valid = depth[depth > 0]
+    stats = np.array([valid.min(), np.median(valid), valid.max()]) if valid.size else np.zeros(0)
+    return buf.tobytes(), ext, encode_depth_png(depth), stats
+
+
+def ingest_log(reader: LogReader, topics: list[TopicInfo], choice: TopicChoice, writer: DatasetWriter,
+               cfg: LogIngestConfig, episode: str, progress: Callable[[int, int], None] | None = None,
+               ) -> LogIngestStats:
+    """Stream a log into ``writer``.
+
+    Args:
+        reader: an open log reader.
+        topics: its topics (from ``reader.topics()``).
+        choice: the topics to use.
+        writer: an open dataset writer (finalised by the caller).
+        cfg: options.
+        episode: episode name for the frames.
+        progress: called as ``progress(messages_read, messages_total)``.
+
+    Returns:
+        Statistics of the ingest.
+
+    Raises:
+        InputError: depth without intrinsics, unregistered depth, TF that never connects, stamps
+            from different clocks, or no frame left.
+    """
+    by_name = {t.name: t for t in topics}
+    stats = LogIngestStats()
+    tf = TfTree(max_gap_ns=None if cfg.tf_max_gap_s is None else int(cfg.tf_max_gap_s * S))
+    poses = _PoseResolver(choice, cfg, tf)
+    pairer = StampPairer(int(cfg.sync_tolerance_ms * 1e6))
+    read_topics = [choice.rgb, choice.depth, *choice.tf_topics]
+    if choice.info:
+        read_topics.append(choice.info)
+    depth_info_topic = _depth_info_topic(topics, choice)
+    if depth_info_topic:
+        read_topics.append(depth_info_topic)
+    if poses.use_topic:
+        read_topics.append(choice.pose_source)
+    read_topics = list(dict.fromkeys(read_topics))
+    total = sum(by_name[t].count for t in read_topics if t in by_name)
+
+    intr: Intrinsics | None = cfg.intrinsics
+    if intr is None and not choice.info:
+        raise InputError(f"depth topic {choice.depth} has no camera info in this log; pass --intrinsics FILE or --fx/--fy/--cx/--cy")
+    if cfg.intrinsics is not None:
+        writer.add_camera("cam0", cfg.intrinsics)
+    und: Undistorter | None = None
+    info_seen: CameraInfoMsg | None = None
+    depth_K_checked = False
+    camera = "cam0"
+    waiting: deque[_Pending] = deque()
+    inflight: deque[tuple[Future, ImageMsg, ImageMsg, np.ndarray]] = deque()
+    first_colour_stamp: int | None = None
+    n_pairs = 0
+    last_log_ns = 0
+    last_centre: np.ndarray | None = None
+    final_failures: Counter[str] = Counter()
+    pool = ThreadPoolExecutor(max_workers=max(1, cfg.workers))
+    done = False
+
+    def flush_inflight(limit: int) -> None:
+        nonlocal last_centre
+        while len(inflight) > limit:
+            fut, c, d, T = inflight.popleft()
+            rgb_bytes, ext, depth_png, dstats = fut.result()
+            writer.add_frame(rgb_encoded=(rgb_bytes, ext), depth_png=depth_png, T_world_cam=T, stamp_ns=c.stamp_ns,
+                             camera=camera, episode=episode,
+                             extra={"depth_stamp_ns": int(d.stamp_ns)} if d.stamp_ns != c.stamp_ns else None)
+            stats.written += 1
+            stats.first_stamp_ns = c.stamp_ns if stats.first_stamp_ns is None else min(stats.first_stamp_ns, c.stamp_ns)
+            stats.last_stamp_ns = c.stamp_ns if stats.last_stamp_ns is None else max(stats.last_stamp_ns, c.stamp_ns)
+            if dstats.size:
+                stats.depth_min_m = min(stats.depth_min_m, float(dstats[0]))
+                stats.depth_medians.append(float(dstats[1]))
+                stats.depth_max_m = max(stats.depth_max_m, float(dstats[2]))
+            centre = T[:3, 3]
+            if last_centre is not None:
+                stats.path_length_m += float(np.linalg.norm(centre - last_centre))
+            last_centre = centre
+
+    def resolve(final: bool) -> None:
+        """Give poses to waiting frames whose TF has arrived; drop the hopeless ones."""
+        nonlocal done
+        while waiting and not done:
+            p = waiting[0]
+            if intr is None:
+                if not final:
+                    return
+                raise InputError(f"camera info topic {choice.info} has no message; pass --intrinsics or --fx/--fy/--cx/--cy")
+            cam_frame = (cfg.camera_frame or p.colour.frame_id).lstrip("/")
+            if not cam_frame:
+                raise InputError(f"{choice.rgb}: images have an empty header frame_id; pass --camera-frame NAME (the camera's TF frame)")
+            try:
+                T = poses.lookup(cam_frame, p.colour.stamp_ns)
+            except TfLookupError as e:
+                waited = (last_log_ns - p.colour.log_ns) * 1e-9
+                if e.retry and not final and waited < cfg.tf_wait_s and len(waiting) < 2000:
+                    return
+                waiting.popleft()
+                reason = "no pose at the image stamp (TF/pose would need extrapolation or is missing)"
+                stats.dropped[reason] += 1
+                final_failures[str(e)] += 1
+                _check_clocks(stats, final_failures, p, tf, poses, cam_frame, choice)
+                continue
+            waiting.popleft()
+            if not np.all(np.isfinite(T)):
+                stats.dropped["non-finite pose"] += 1
+                continue
+            stats.world_frame, stats.camera_frame = poses.world_frame(cam_frame), cam_frame
+            fut = pool.submit(_encode, p.colour, p.depth, und, intr, cfg)
+            inflight.append((fut, p.colour, p.depth, T))
+            flush_inflight(limit=2 * max(1, cfg.workers))
+            if cfg.max_frames is not None and stats.written + len(inflight) >= cfg.max_frames:
+                done = True
+
+    def on_pair(c: ImageMsg, d: ImageMsg) -> None:
+        nonlocal n_pairs
+        n_pairs += 1
+        if (n_pairs - 1) % max(1, cfg.stride):
+            stats.dropped["skipped by --stride"] += 1
+            return
+        waiting.append(_Pending(c, d))
+
+    try:
+        n_read = 0
+        for msg in reader.read(read_topics):
+            n_read += 1
+            if progress is not None and n_read % 50 == 0:
+                progress(n_read, total)
+            last_log_ns = max(last_log_ns, msg.log_ns)
+            if isinstance(msg, TransformMsg):
+                tf.add(msg.parent, msg.child, msg.T, msg.stamp_ns, msg.static)
+            elif isinstance(msg, PoseMsg):
+                if poses.use_topic and msg.topic == choice.pose_source:
+                    poses.add_pose(msg)
+            elif isinstance(msg, CameraInfoMsg):
+                if msg.topic == depth_info_topic:
+                    if intr is not None and not depth_K_checked:
+                        _check_depth_registered(msg, intr, choice)
+                        depth_K_checked = True
+                    continue
+                if msg.topic != choice.info or info_seen is not None:
+                    if info_seen is not None and msg.topic == choice.info and list(msg.K) != list(info_seen.K):
+                        if "camera info changed during the log; the first one is used" not in stats.warnings:
+                            stats.warnings.append("camera info changed during the log; the first one is used")
+                    continue
+                info_seen = msg
+                if cfg.intrinsics is None:
+                    intr = intrinsics_from_info(msg, choice.info or "camera info")
+                    writer.add_camera(camera, intr)
+                if cfg.undistort:
+                    und = Undistorter(intr, msg.D, msg.distortion_model, choice.info or "")
+                    stats.undistorted = und.needed
+                elif any(abs(x) > 1e-9 for x in msg.D):
+                    stats.warnings.append(f"{choice.info}: distortion {list(msg.D)} ignored (--no-undistort)")
+            elif isinstance(msg, ImageMsg):
+                if msg.topic == choice.rgb:
+                    stats.colour_messages += 1
+                    if first_colour_stamp is None:
+                        first_colour_stamp = msg.stamp_ns
+                    rel = (msg.stamp_ns - first_colour_stamp) * 1e-9
+                    if cfg.start_s is not None and rel < cfg.start_s:
+                        stats.dropped["before --start"] += 1
+                        continue
+                    if cfg.end_s is not None and rel > cfg.end_s:
+                        stats.dropped["after --end"] += 1
+                        continue
+                    pairs = pairer.push_colour(msg)
+                else:
+                    stats.depth_messages += 1
+                    pairs = pairer.push_depth(msg)
+                for c, d in pairs:
+                    on_pair(c, d)
+                if stats.colour_messages == 200 and n_pairs == 0:
+                    _check_pair_clocks(pairer, choice)
+            resolve(final=False)
+            if done:
+                break
+        if not done:
+            for c, d in pairer.finish():
+                on_pair(c, d)
+        resolve(final=True)
+        flush_inflight(limit=0)
+    finally:
+        pool.shutdown(wait=True, cancel_futures=True)
+    for k, v in pairer.dropped.items():
+        stats.dropped[k] += v
+    if stats.written == 0:
+        _explain_nothing_written(stats, pairer, final_failures, tf, choice)
+    if tf.conflicts:
+        stats.warnings.append("TF frames with two parents (the first one kept): " + ", ".join(sorted(tf.conflicts)))
+    return stats
+
+
+def _depth_info_topic(topics: list[TopicInfo], choice: TopicChoice) -> str | None:
+    """The camera-info topic published beside the depth topic, if any (for the registration check)."""
+    ns = choice.depth.rsplit("/", 1)[0]
+    for cand in (f"{ns}/camera_info", f"{ns.rsplit('/', 1)[0]}/camera_info"):
+        if cand != choice.info and any(t.name == cand for t in topics):
+            return cand
+    return None
+
+
+def _check_depth_registered(msg: CameraInfoMsg, intr: Intrinsics, choice: TopicChoice) -> None:
+    K = np.asarray(msg.K, dtype=np.float64).reshape(3, 3)
+    if (msg.width, msg.height) != (intr.width, intr.height) or not np.allclose(K, intr.K, rtol=0.01, atol=1.0):
+        raise InputError(
+            f"{choice.depth}: depth camera info ({msg.topic}: {msg.width}x{msg.height}, fx={K[0, 0]:.1f}) differs from colour "
+            f"({intr.width}x{intr.height}, fx={intr.fx:.1f}): depth is not registered to colour; record aligned depth "
+            "(realsense align_depth:=true, Azure Kinect depth_to_rgb, ZED depth_registered) or pick it with --depth-topic")
+
+
+def _check_pair_clocks(pairer: StampPairer, choice: TopicChoice) -> None:
+    if pairer.offsets_ns:
+        off = float(np.median(pairer.offsets_ns)) * 1e-9
+        if abs(off) > 1.0:
+            raise InputError(
+                f"{choice.rgb} and {choice.depth}: header stamps differ by {off:+.1f} s, they come from different clocks "
+                "(sim time vs wall time?); fix the recording or raise --sync-tolerance if this is intended")
+
+
+def _check_clocks(stats: LogIngestStats, failures: Counter, p: _Pending, tf: TfTree, poses: _PoseResolver,
+                  cam_frame: str, choice: TopicChoice) -> None:
+    """Fail early when the first frames all miss TF by far more than any latency: different clocks."""
+    if stats.written or sum(failures.values()) != 50:
+        return
+    tree = poses.pose_tree if poses.use_topic else tf
+    frame = "__pose_body__" if poses.use_topic else cam_frame
+    try:
+        span = tree.span(frame)
+    except Exception:
+        span = None
+    if span is None:
+        return
+    t = p.colour.stamp_ns
+    gap = min(abs(t - span[0]), abs(t - span[1])) * 1e-9
+    if (t < span[0] or t > span[1]) and gap > 60:
+        raise InputError(
+            f"{choice.rgb}: image stamps ({t * 1e-9:.1f} s) and {'TF' if not poses.use_topic else choice.pose_source} stamps "
+            f"({span[0] * 1e-9:.1f}-{span[1] * 1e-9:.1f} s) are {gap:.0f} s apart: they come from different clocks "
+            "(sim time vs wall time?); fix the recording's use_sim_time")
+
+
+def _explain_nothing_written(stats: LogIngestStats, pairer: StampPairer, failures: Counter, tf: TfTree,
+                             choice: TopicChoice) -> None:
+    if stats.colour_messages == 0:
+        raise InputError(f"{choice.rgb}: no colour message in the selected window (--start/--end?)")
+    if stats.depth_messages == 0:
+        raise InputError(f"{choice.depth}: no depth message in this log")
+    if not any(k.startswith("no pose") for k in stats.dropped):
+        _check_pair_clocks(pairer, choice)
+        raise InputError(f"no colour image of {choice.rgb} has a depth image of {choice.depth} within the sync tolerance; "
+                         "raise --sync-tolerance (ms) if the cameras are not hardware-synchronised")
+    reason = failures.most_common(1)[0][0] if failures else "unknown"
+    raise InputError(f"no frame got a pose ({reason}); TF trees: {tf.describe() or 'none'}; choose --fixed-frame, "
+                     "--camera-frame or --pose-source")

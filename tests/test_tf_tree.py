@@ -1,0 +1,72 @@
+"""TF tree: static/dynamic chains, interpolation, no extrapolation, disconnected trees."""
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from lookaround_cli.geometry.se3 import from_quat_trans, invert, make_transform
+from lookaround_cli.geometry.tf_tree import TfLookupError, TfTree
+
+S = 1_000_000_000
+
+
+def rz(deg: float, t=(0, 0, 0)) -> np.ndarray:
+    return make_transform(Rotation.from_euler("z", deg, degrees=True).as_matrix(), np.array(t, float))
+
+
+def test_static_and_dynamic_chain_interpolates_linearly_and_by_slerp():
+    tf = TfTree()
+    tf.add("map", "odom", rz(0, (1, 0, 0)), 0, static=True)
+    tf.add("odom", "base_link", rz(0, (0, 0, 0)), 10 * S, static=False)
+    tf.add("odom", "base_link", rz(90, (2, 0, 0)), 12 * S, static=False)
+    cam = make_transform(np.eye(3), np.array([0.1, 0, 0.5]))
+    tf.add("base_link", "camera", cam, 0, static=True)
+    T = tf.lookup("map", "camera", 11 * S)
+    expected = rz(0, (1, 0, 0)) @ rz(45, (1, 0, 0)) @ cam
+    np.testing.assert_allclose(T, expected, atol=1e-12)
+    # Exact sample stamps give the samples.
+    np.testing.assert_allclose(tf.lookup("odom", "base_link", 12 * S), rz(90, (2, 0, 0)), atol=1e-12)
+    # Inverse direction.
+    np.testing.assert_allclose(tf.lookup("camera", "map", 11 * S), invert(expected), atol=1e-12)
+    assert tf.span("camera") == (10 * S, 12 * S)
+    assert tf.root("camera") == "map"
+
+
+def test_never_extrapolates_dynamic_edges_but_static_holds_forever():
+    tf = TfTree()
+    tf.add("odom", "base", rz(0), 10 * S, static=False)
+    tf.add("odom", "base", rz(10), 11 * S, static=False)
+    tf.add("base", "cam", rz(5), 0, static=True)
+    with pytest.raises(TfLookupError, match="outside"):
+        tf.lookup("odom", "cam", 12 * S)
+    with pytest.raises(TfLookupError, match="outside"):
+        tf.lookup("odom", "cam", 9 * S)
+    # Static-only path: any time.
+    np.testing.assert_allclose(tf.lookup("base", "cam", 10**18), rz(5))
+
+
+def test_disconnected_and_unknown_frames_are_reported():
+    tf = TfTree()
+    tf.add("map", "a", rz(0), 0, static=True)
+    tf.add("odom", "b", rz(0), 0, static=True)
+    with pytest.raises(TfLookupError, match="not connected"):
+        tf.lookup("map", "b", 0)
+    with pytest.raises(TfLookupError, match="never appears"):
+        tf.lookup("map", "nope", 0)
+
+
+def test_unsorted_samples_and_leading_slash_and_conflicts():
+    tf = TfTree()
+    q = Rotation.from_euler("xyz", [10, 20, 30], degrees=True).as_quat()
+    T1 = from_quat_trans(q, [1, 2, 3])
+    tf.add("/world", "/body", T1, 20 * S, static=False)
+    tf.add("world", "body", rz(0), 10 * S, static=False)
+    np.testing.assert_allclose(tf.lookup("world", "body", 20 * S), T1)
+    tf.add("other", "body", rz(0), 15 * S, static=False)
+    assert "body" in tf.conflicts
+    # Gap check.
+    gap = TfTree(max_gap_ns=S)
+    gap.add("w", "b", rz(0), 0, static=False)
+    gap.add("w", "b", rz(0), 5 * S, static=False)
+    with pytest.raises(TfLookupError, match="gap"):
+        gap.lookup("w", "b", 2 * S)
