@@ -134,14 +134,14 @@ def run_ingest(req: IngestRequest, progress: Callable[[int, int], None] | None =
                                       start=0, end=None, max_frames=req.log.max_frames, progress=progress)
             stats = to_jsonable(stats_obj)
             notes: list[str] = [f"{fmt} folder {req.sources[0]}"]
-            source_meta.update(pose_source="pose file", options=to_jsonable(opts))
+            writer.source.update(pose_source="pose file", options=to_jsonable(opts))
             gt = None
         else:
             with open_log(req.sources, fmt) as reader:
                 topics = reader.topics()
                 choice = choose_topics(topics, req.overrides, source=", ".join(map(str, req.sources)))
                 s = ingest_log(reader, topics, choice, writer, req.log, episode, progress)
-                source_meta.update(reader=reader.description, rgb_topic=choice.rgb, depth_topic=choice.depth,
+                writer.source.update(reader=reader.description, rgb_topic=choice.rgb, depth_topic=choice.depth,
                                    info_topic=choice.info, pose_source=choice.pose_source, world_frame=s.world_frame,
                                    camera_frame=s.camera_frame, undistorted=s.undistorted)
                 stats, notes = s.to_json(), choice.notes
@@ -150,7 +150,7 @@ def run_ingest(req: IngestRequest, progress: Callable[[int, int], None] | None =
                 frames = [(i, d["stamp_ns"], d["rgb"]) for i, d in enumerate(writer.iter_written())]
                 stats["ground_truth"] = attach_ground_truth(gt, writer, frames)
                 notes.append(f"ground truth attached from {gt}")
-        source_meta["config"] = to_jsonable(req.log)
+        writer.source["config"] = to_jsonable(req.log)
         writer.extra_meta["ingest"] = {"stats": stats, "notes": notes}
     return IngestResult(req.out, fmt, stats, notes, ground_truth=(req.out / "annotations" / "ground_truth.json") if gt else None)
 
