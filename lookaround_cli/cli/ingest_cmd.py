@@ -56,6 +56,8 @@ def ingest(
     height: Optional[int] = typer.Option(None, help="Image height for --fx.. (px)."),
     no_undistort: bool = typer.Option(False, "--no-undistort", help="Ignore distortion coefficients instead of removing them."),
     rgb_format: str = typer.Option("jpg", help="Colour image format in the dataset: jpg or png."),
+    depth_png_level: int = typer.Option(1, min=0, max=9, help="zlib level of depth PNGs (0 = uncompressed, fastest)."),
+    workers: int = typer.Option(2, min=1, help="Encoder threads."),
     depth_scale: Optional[float] = typer.Option(None, help="Folders: depth units per metre (1000 = mm; TUM 5000)."),
     depth_encoding: str = typer.Option("scaled", help="Folders: scaled | nyu-disparity | sun-rotated."),
     pose_file: Optional[str] = typer.Option(None, help="Folders: pose file or folder (auto-detected)."),
@@ -65,6 +67,9 @@ def ingest(
     rgb_dir: Optional[str] = typer.Option(None, help="Folders: colour image folder or glob."),
     depth_dir: Optional[str] = typer.Option(None, help="Folders: depth image folder or glob."),
     frame_rate: float = typer.Option(30.0, help="Folders without stamps: frame rate used to make stamps (Hz)."),
+    association: Optional[str] = typer.Option(None, help="Folders: association file pairing depth and colour (rgbd.match / associations.txt)."),
+    first_frame: int = typer.Option(0, min=0, help="Folders: first frame index to ingest."),
+    last_frame: Optional[int] = typer.Option(None, min=1, help="Folders: stop before this frame index."),
     check_poses: bool = typer.Option(False, "--check-poses", help="After ingest, report how well the poses make the depth consistent."),
     config: Optional[Path] = typer.Option(None, help="TOML/JSON file with ingest options (section [ingest]); CLI options win."),
     overwrite: bool = typer.Option(False, help="Replace an existing output folder."),
@@ -81,20 +86,27 @@ def ingest(
     log_cfg = apply_to_dataclass(LogIngestConfig(), file_cfg, str(config)) if file_cfg else LogIngestConfig()
     cli_log = dict(sync_tolerance_ms=sync_tolerance, stride=stride, start_s=start, end_s=end, max_frames=max_frames,
                    episode=episode, fixed_frame=fixed_frame, camera_frame=camera_frame, pose_frame=pose_frame,
-                   tf_max_gap_s=tf_max_gap, undistort=not no_undistort, rgb_format=rgb_format)
+                   tf_max_gap_s=tf_max_gap, undistort=not no_undistort, rgb_format=rgb_format,
+                   depth_png_level=depth_png_level, workers=workers)
     defaults = LogIngestConfig()
     for k, v in cli_log.items():  # CLI wins over the file only where the user changed the default
         if v != getattr(defaults, k):
             setattr(log_cfg, k, v)
     if rgb_format not in ("jpg", "png"):
         raise InputError(f"--rgb-format must be jpg or png, got {rgb_format!r}")
-    user_intr = _intrinsics(fx, fy, cx, cy, width, height)
-    if intrinsics is not None:
-        from lookaround_cli.io.folder_reader import read_intrinsics_file
+    from lookaround_cli.io.formats import FOLDER_FORMATS, detect_formats
 
-        user_intr = read_intrinsics_file(intrinsics, width, height)
-    if user_intr is not None:
-        log_cfg.intrinsics = user_intr
+    kind = fmt or detect_formats(list(sources))
+    if kind not in FOLDER_FORMATS:  # folders read their intrinsics themselves (image size from the files)
+        user_intr = _intrinsics(fx, fy, cx, cy, width, height)
+        if intrinsics is not None:
+            from lookaround_cli.io.folder_reader import read_intrinsics_file
+
+            user_intr = read_intrinsics_file(intrinsics, width, height)
+        if user_intr is not None:
+            log_cfg.intrinsics = user_intr
+    elif start is not None or end is not None:
+        raise InputError("--start/--end (seconds) apply to logs; for folders use --first-frame/--last-frame")
 
     overrides = TopicOverrides(rgb_topic, depth_topic, info_topic, pose_source)
     if topic_map is not None:
@@ -105,13 +117,14 @@ def ingest(
     cli_folder = dict(depth_scale=depth_scale, depth_encoding=depth_encoding, pose_file=pose_file, pose_format=pose_format,
                       pose_convention=pose_convention, invert_poses=invert_poses, rgb_dir=rgb_dir, depth_dir=depth_dir,
                       frame_rate=frame_rate, intrinsics_file=str(intrinsics) if intrinsics else None,
-                      fx=fx, fy=fy, cx=cx, cy=cy)
+                      fx=fx, fy=fy, cx=cx, cy=cy, association=association)
     fdefaults = FolderOptions()
     for k, v in cli_folder.items():
         if v != getattr(fdefaults, k):
             setattr(folder, k, v)
 
-    req = IngestRequest(sources=list(sources), out=out, fmt=fmt, overrides=overrides, log=log_cfg, folder=folder, overwrite=overwrite)
+    req = IngestRequest(sources=list(sources), out=out, fmt=kind, overrides=overrides, log=log_cfg, folder=folder,
+                        overwrite=overwrite, first_frame=first_frame, last_frame=last_frame)
     with progress_bar("ingest") as update:
         result = run_ingest(req, progress=update)
     _print_summary(result)

@@ -11,11 +11,15 @@ which convention would fit better.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from lookaround_cli.geometry import se3
 from lookaround_cli.geometry.camera import Intrinsics, backproject, project, transform_points
+
+if TYPE_CHECKING:  # geometry must not import io at run time
+    from lookaround_cli.io.dataset import Dataset
 
 GOOD = 0.8
 BAD = 0.3
@@ -68,6 +72,13 @@ class PoseCheck:
     alternatives: dict[str, float] = field(default_factory=dict)
     status: str = "unknown"
     verdict: str = ""
+
+    def summary(self) -> str:
+        """One line for the CLI: the verdict, plus the alternatives' figures when they were computed."""
+        if not self.alternatives:
+            return self.verdict
+        alts = ", ".join(f"{k} {v:.0%}" for k, v in self.alternatives.items())
+        return f"{self.verdict} [as given {self.median:.0%}; {alts}]"
 
     def to_dict(self) -> dict:
         """JSON-serialisable view (NaN as None)."""
@@ -132,7 +143,7 @@ def _median(values: list[float]) -> float:
     return float(np.median(a)) if a.size else 0.0
 
 
-def check_pose_consistency(dataset, n_pairs: int = 8, gap: int = 10, tol_m: float = 0.02,
+def check_pose_consistency(dataset: "Dataset", n_pairs: int = 8, gap: int = 10, tol_m: float = 0.02,
                            max_points: int = 20000, seed: int = 0) -> PoseCheck:
     """Check that poses, intrinsics and depth of a dataset agree (the ``--check-poses`` figure).
 
@@ -189,13 +200,14 @@ def _verdict(c: PoseCheck) -> tuple[str, str]:
         return "bad", (f"poses or intrinsics look wrong: frame pairs {c.gap} apart do not overlap at all; check the pose "
                        f"convention (camera-to-world vs world-to-camera, OpenGL vs OpenCV axes) and the depth scale")
     name, best = max(c.alternatives.items(), key=lambda kv: kv[1], default=("", 0.0))
-    if best >= MIN_FIT and best > max(2.0 * c.median, c.median + 0.1):
+    # Clearly better: at least 10 points higher, and either twice the figure or half the misfit.
+    if best >= MIN_FIT and best > c.median + 0.1 and (best > 2.0 * c.median or 1.0 - best < 0.5 * (1.0 - c.median)):
         return "bad", f"poses look wrong: {fig}, but {best:.0%} if {ALTERNATIVES[name]}"
     if c.median >= BAD:
         return "fair", f"fair: {fig}; sensor noise, little overlap or small pose errors (other pose conventions fit worse)"
     if c.median >= MIN_FIT and c.median > 3.0 * best:
         # Real sensors with large motion between frames land here; the convention is still clearly right.
         return "fair", (f"low but plausible for a real sensor: {fig}; the pose convention fits "
-                        f"(others at most {best:.0%}); try a smaller --gap or a larger tolerance")
+                        f"(others at most {best:.0%}); try {'a smaller gap or ' if c.gap > 1 else ''}a larger tolerance")
     return "bad", (f"poses or intrinsics look wrong: {fig}; check the pose convention (camera-to-world vs "
                    f"world-to-camera, OpenGL vs OpenCV axes) and the depth scale (no other pose convention fits better)")

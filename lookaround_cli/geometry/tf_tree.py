@@ -9,8 +9,6 @@ a lookup outside an edge's sample span fails with a reason. Each frame has at mo
 from __future__ import annotations
 
 from collections import defaultdict
-from dataclasses import dataclass
-
 import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
@@ -31,10 +29,37 @@ class TfLookupError(LookupError):
         self.retry = retry
 
 
-@dataclass
 class _DynamicEdge:
-    stamps: np.ndarray  # (N,) int64 sorted
-    T: np.ndarray       # (N, 4, 4)
+    """Samples of one dynamic edge in growable arrays (amortised O(1) append, lazy re-sort)."""
+
+    def __init__(self, parent: str) -> None:
+        self.parent = parent
+        self.n = 0
+        self._stamps = np.empty(16, dtype=np.int64)
+        self._T = np.empty((16, 4, 4))
+        self._sorted = True
+
+    def append(self, stamp_ns: int, T: np.ndarray) -> None:
+        if self.n == len(self._stamps):
+            self._stamps = np.resize(self._stamps, 2 * self.n)
+            self._T = np.resize(self._T, (2 * self.n, 4, 4))
+        if self.n and stamp_ns <= self._stamps[self.n - 1]:
+            self._sorted = False
+        self._stamps[self.n] = stamp_ns
+        self._T[self.n] = T
+        self.n += 1
+
+    def arrays(self) -> tuple[np.ndarray, np.ndarray]:
+        """(stamps (N,), T (N, 4, 4)), sorted by stamp; for equal stamps the last sample received wins."""
+        if not self._sorted:
+            st, T = self._stamps[: self.n], self._T[: self.n]
+            order = np.argsort(st, kind="stable")
+            st, T = st[order], T[order]
+            keep = np.r_[st[1:] != st[:-1], True]
+            self.n = int(keep.sum())
+            self._stamps[: self.n], self._T[: self.n] = st[keep], T[keep]
+            self._sorted = True
+        return self._stamps[: self.n], self._T[: self.n]
 
 
 class TfTree:
@@ -51,9 +76,7 @@ class TfTree:
     def __init__(self, max_gap_ns: int | None = None) -> None:
         self.max_gap_ns = max_gap_ns
         self._static: dict[str, tuple[str, np.ndarray]] = {}
-        self._dyn_samples: dict[str, tuple[str, list[int], list[np.ndarray]]] = {}
         self._dyn: dict[str, _DynamicEdge] = {}
-        self._dirty: set[str] = set()
         self.conflicts: dict[str, set[str]] = defaultdict(set)
 
     # ---- building -----------------------------------------------------------------------------
@@ -68,34 +91,21 @@ class TfTree:
             return
         if static:
             self._static[child] = (parent, np.asarray(T, dtype=np.float64))
-            self._dyn_samples.pop(child, None)
             self._dyn.pop(child, None)
             return
         if child in self._static:
             return
-        entry = self._dyn_samples.setdefault(child, (parent, [], []))
-        entry[1].append(int(stamp_ns))
-        entry[2].append(np.asarray(T, dtype=np.float64))
-        self._dirty.add(child)
+        edge = self._dyn.get(child)
+        if edge is None:
+            edge = self._dyn[child] = _DynamicEdge(parent)
+        edge.append(int(stamp_ns), T)
 
     def _parent_of(self, child: str) -> str | None:
         if child in self._static:
             return self._static[child][0]
-        if child in self._dyn_samples:
-            return self._dyn_samples[child][0]
+        if child in self._dyn:
+            return self._dyn[child].parent
         return None
-
-    def _edge(self, child: str) -> _DynamicEdge:
-        if child in self._dirty or child not in self._dyn:
-            _, st, Ts = self._dyn_samples[child]
-            stamps = np.asarray(st, dtype=np.int64)
-            order = np.argsort(stamps, kind="stable")
-            stamps, T = stamps[order], np.stack(Ts)[order]
-            # Duplicate stamps: keep the last sample received.
-            keep = np.r_[stamps[1:] != stamps[:-1], True]
-            self._dyn[child] = _DynamicEdge(stamps[keep], T[keep])
-            self._dirty.discard(child)
-        return self._dyn[child]
 
     # ---- queries ------------------------------------------------------------------------------
     @property
@@ -104,8 +114,8 @@ class TfTree:
         out: set[str] = set()
         for child, (parent, _) in self._static.items():
             out |= {child, parent}
-        for child, (parent, _, _) in self._dyn_samples.items():
-            out |= {child, parent}
+        for child, edge in self._dyn.items():
+            out |= {child, edge.parent}
         return out
 
     def parent(self, frame: str) -> str | None:
@@ -139,31 +149,32 @@ class TfTree:
         for f in self.chain_to_root(frame)[:-1]:
             if f in self._static:
                 continue
-            e = self._edge(f)
-            lo, hi, any_dyn = max(lo, int(e.stamps[0])), min(hi, int(e.stamps[-1])), True
+            stamps, _ = self._dyn[f].arrays()
+            lo, hi, any_dyn = max(lo, int(stamps[0])), min(hi, int(stamps[-1])), True
         return (lo, hi) if any_dyn else None
 
     def _edge_at(self, child: str, stamp_ns: int) -> np.ndarray:
         if child in self._static:
             return self._static[child][1]
-        e = self._edge(child)
-        parent = self._dyn_samples[child][0]
-        if stamp_ns < e.stamps[0] or stamp_ns > e.stamps[-1]:
+        edge = self._dyn[child]
+        parent = edge.parent
+        stamps, Ts = edge.arrays()
+        if stamp_ns < stamps[0] or stamp_ns > stamps[-1]:
             raise TfLookupError(
                 f"{parent} -> {child}: stamp {stamp_ns * 1e-9:.3f} s is outside its samples "
-                f"[{e.stamps[0] * 1e-9:.3f}, {e.stamps[-1] * 1e-9:.3f}] s (no extrapolation)",
-                retry=stamp_ns > e.stamps[-1])
-        i = int(np.searchsorted(e.stamps, stamp_ns, side="left"))
-        if e.stamps[i] == stamp_ns:
-            return e.T[i]
-        t0, t1 = int(e.stamps[i - 1]), int(e.stamps[i])
+                f"[{stamps[0] * 1e-9:.3f}, {stamps[-1] * 1e-9:.3f}] s (no extrapolation)",
+                retry=stamp_ns > stamps[-1])
+        i = int(np.searchsorted(stamps, stamp_ns, side="left"))
+        if stamps[i] == stamp_ns:
+            return Ts[i].copy()
+        t0, t1 = int(stamps[i - 1]), int(stamps[i])
         if self.max_gap_ns is not None and t1 - t0 > self.max_gap_ns:
             raise TfLookupError(f"{parent} -> {child}: gap of {(t1 - t0) * 1e-9:.2f} s in its samples around {stamp_ns * 1e-9:.3f} s")
         a = (stamp_ns - t0) / (t1 - t0)
         out = np.eye(4)
-        rots = Rotation.from_matrix(e.T[i - 1:i + 1, :3, :3])
+        rots = Rotation.from_matrix(Ts[i - 1:i + 1, :3, :3])
         out[:3, :3] = Slerp([0.0, 1.0], rots)([a]).as_matrix()[0]
-        out[:3, 3] = (1 - a) * e.T[i - 1, :3, 3] + a * e.T[i, :3, 3]
+        out[:3, 3] = (1 - a) * Ts[i - 1, :3, 3] + a * Ts[i, :3, 3]
         return out
 
     def _to_root(self, frame: str, stamp_ns: int) -> tuple[str, np.ndarray]:

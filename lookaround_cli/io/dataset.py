@@ -110,11 +110,19 @@ class Frame:
         return self.record.index
 
 
-def encode_depth_png(depth_m: np.ndarray) -> bytes:
-    """Encode (H, W) float metres as 16-bit PNG millimetres (invalid/out of range -> 0)."""
+def encode_depth_png(depth_m: np.ndarray, level: int = 1) -> bytes:
+    """Encode (H, W) float metres as 16-bit PNG millimetres (invalid/out of range -> 0).
+
+    Args:
+        depth_m: (H, W) depth in metres.
+        level: zlib level 0-9. The PNG "sub" filter with level 1 is about 1.5x faster than
+            OpenCV's default and smaller; level 0 stores uncompressed (about 10x faster, 2.6x larger).
+    """
     d = np.asarray(depth_m, dtype=np.float32)
     mm = np.rint(np.where(np.isfinite(d) & (d > 0) & (d <= MAX_DEPTH_M), d, 0) * DEPTH_SCALE_MM)
-    ok, buf = cv2.imencode(".png", mm.astype(np.uint16))
+    params = [cv2.IMWRITE_PNG_COMPRESSION, int(level),
+              cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE if level == 0 else cv2.IMWRITE_PNG_FILTER_SUB]
+    ok, buf = cv2.imencode(".png", mm.astype(np.uint16), params)
     if not ok:
         raise RuntimeError("PNG encoding of depth failed")
     return buf.tobytes()

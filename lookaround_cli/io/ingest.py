@@ -35,6 +35,7 @@ class IngestRequest:
         log: log options.
         folder: folder options (``folder_reader.FolderOptions``) for TUM / posed folders.
         overwrite: replace an existing output.
+        first_frame, last_frame: folder frame index range (``last_frame`` exclusive).
     """
 
     sources: list[Path]
@@ -44,6 +45,8 @@ class IngestRequest:
     log: LogIngestConfig = field(default_factory=LogIngestConfig)
     folder: Any = None
     overwrite: bool = False
+    first_frame: int = 0
+    last_frame: int | None = None
 
 
 @dataclass
@@ -125,14 +128,12 @@ def run_ingest(req: IngestRequest, progress: Callable[[int, int], None] | None =
             from lookaround_cli.io.folder_reader import FolderOptions, ingest_folder
 
             opts = req.folder or FolderOptions()
-            if fmt == "tum" and getattr(opts, "layout", None) in (None, "auto"):
-                try:
-                    opts.layout = "tum"
-                except AttributeError:
-                    pass
+            if fmt == "tum" and opts.layout == "auto":
+                opts.layout = "tum"
             stats_obj = ingest_folder(req.sources[0], writer, opts, episode=episode, stride=req.log.stride,
-                                      start=0, end=None, max_frames=req.log.max_frames, progress=progress)
-            stats = to_jsonable(stats_obj)
+                                      start=req.first_frame, end=req.last_frame, max_frames=req.log.max_frames,
+                                      progress=progress)
+            stats = stats_obj.to_dict()
             notes: list[str] = [f"{fmt} folder {req.sources[0]}"]
             writer.source.update(pose_source="pose file", options=to_jsonable(opts))
             gt = None
@@ -144,7 +145,7 @@ def run_ingest(req: IngestRequest, progress: Callable[[int, int], None] | None =
                 writer.source.update(reader=reader.description, rgb_topic=choice.rgb, depth_topic=choice.depth,
                                    info_topic=choice.info, pose_source=choice.pose_source, world_frame=s.world_frame,
                                    camera_frame=s.camera_frame, undistorted=s.undistorted)
-                stats, notes = s.to_json(), choice.notes
+                stats, notes = s.to_dict(), choice.notes
             gt = find_ground_truth(req.sources)
             if gt is not None:
                 frames = [(i, d["stamp_ns"], d["rgb"]) for i, d in enumerate(writer.iter_written())]

@@ -29,6 +29,7 @@ from lookaround_cli.geometry.se3 import invert
 from lookaround_cli.geometry.tf_tree import TfLookupError, TfTree
 from lookaround_cli.io.dataset import DatasetWriter, encode_depth_png
 from lookaround_cli.io.image_codecs import decode_color, decode_depth
+from lookaround_cli.io.ingest_stats import IngestStats
 from lookaround_cli.io.messages import CameraInfoMsg, ImageMsg, LogReader, PoseMsg, TopicInfo, TransformMsg
 from lookaround_cli.io.pairing import StampPairer
 from lookaround_cli.io.topic_select import TopicChoice
@@ -55,6 +56,7 @@ class LogIngestConfig:
         undistort: remove lens distortion given in the camera info (else refuse distorted data).
         intrinsics: user intrinsics (used when the log has no camera info, or to override it).
         rgb_format, jpeg_quality: colour image encoding in the dataset.
+        depth_png_level: zlib level of the depth PNGs (0 = uncompressed and fastest).
         workers: encoder threads.
     """
 
@@ -73,40 +75,20 @@ class LogIngestConfig:
     intrinsics: Intrinsics | None = None
     rgb_format: str = "jpg"
     jpeg_quality: int = 95
+    depth_png_level: int = 1
     workers: int = 2
 
 
 @dataclass
-class LogIngestStats:
-    """What an ingest did (printed as the summary, stored in ``dataset.json``)."""
+class LogIngestStats(IngestStats):
+    """:class:`IngestStats` plus what only a log ingest knows."""
 
-    written: int = 0
     colour_messages: int = 0
     depth_messages: int = 0
-    dropped: Counter = field(default_factory=Counter)
-    first_stamp_ns: int | None = None
-    last_stamp_ns: int | None = None
-    path_length_m: float = 0.0
-    depth_min_m: float = math.inf
-    depth_max_m: float = 0.0
-    depth_medians: list[float] = field(default_factory=list)
     world_frame: str = ""
     camera_frame: str = ""
     undistorted: bool = False
     warnings: list[str] = field(default_factory=list)
-
-    def to_json(self) -> dict:
-        return {
-            "written": self.written, "colour_messages": self.colour_messages, "depth_messages": self.depth_messages,
-            "dropped": dict(self.dropped), "first_stamp_ns": self.first_stamp_ns, "last_stamp_ns": self.last_stamp_ns,
-            "duration_s": ((self.last_stamp_ns - self.first_stamp_ns) * 1e-9) if self.written else 0.0,
-            "path_length_m": round(self.path_length_m, 4),
-            "depth_min_m": None if not self.written else round(self.depth_min_m, 4),
-            "depth_median_m": None if not self.depth_medians else round(float(np.median(self.depth_medians)), 4),
-            "depth_max_m": None if not self.written else round(self.depth_max_m, 4),
-            "world_frame": self.world_frame, "camera_frame": self.camera_frame, "undistorted": self.undistorted,
-            "warnings": self.warnings,
-        }
 
 
 def intrinsics_from_info(info: CameraInfoMsg, where: str) -> Intrinsics:
@@ -178,6 +160,7 @@ class _Pending:
 
 def _encode(c: ImageMsg, d: ImageMsg, und: Undistorter | None, intr: Intrinsics, cfg: LogIngestConfig
             ) -> tuple[bytes, str, bytes, np.ndarray]:
+    """Decode, undistort and encode one pair in a worker thread: (colour bytes, ext, depth PNG, depth m)."""
     rgb = decode_color(c)
     depth = decode_depth(d)
     if rgb.shape[:2] != (intr.height, intr.width):
@@ -194,9 +177,7 @@ def _encode(c: ImageMsg, d: ImageMsg, und: Undistorter | None, intr: Intrinsics,
     ok, buf = cv2.imencode(f".{ext}", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), params)
     if not ok:
         raise RuntimeError("colour encoding failed")
-    valid = depth[depth > 0]
-    stats = np.array([valid.min(), np.median(valid), valid.max()]) if valid.size else np.zeros(0)
-    return buf.tobytes(), ext, encode_depth_png(depth), stats
+    return buf.tobytes(), ext, encode_depth_png(depth, cfg.depth_png_level), depth
 
 
 def ingest_log(reader: LogReader, topics: list[TopicInfo], choice: TopicChoice, writer: DatasetWriter,
@@ -250,30 +231,18 @@ def ingest_log(reader: LogReader, topics: list[TopicInfo], choice: TopicChoice, 
     first_colour_stamp: int | None = None
     n_pairs = 0
     last_log_ns = 0
-    last_centre: np.ndarray | None = None
     final_failures: Counter[str] = Counter()
     pool = ThreadPoolExecutor(max_workers=max(1, cfg.workers))
     done = False
 
     def flush_inflight(limit: int) -> None:
-        nonlocal last_centre
         while len(inflight) > limit:
             fut, c, d, T = inflight.popleft()
-            rgb_bytes, ext, depth_png, dstats = fut.result()
+            rgb_bytes, ext, depth_png, depth = fut.result()
             writer.add_frame(rgb_encoded=(rgb_bytes, ext), depth_png=depth_png, T_world_cam=T, stamp_ns=c.stamp_ns,
                              camera=camera, episode=episode,
                              extra={"depth_stamp_ns": int(d.stamp_ns)} if d.stamp_ns != c.stamp_ns else None)
-            stats.written += 1
-            stats.first_stamp_ns = c.stamp_ns if stats.first_stamp_ns is None else min(stats.first_stamp_ns, c.stamp_ns)
-            stats.last_stamp_ns = c.stamp_ns if stats.last_stamp_ns is None else max(stats.last_stamp_ns, c.stamp_ns)
-            if dstats.size:
-                stats.depth_min_m = min(stats.depth_min_m, float(dstats[0]))
-                stats.depth_medians.append(float(dstats[1]))
-                stats.depth_max_m = max(stats.depth_max_m, float(dstats[2]))
-            centre = T[:3, 3]
-            if last_centre is not None:
-                stats.path_length_m += float(np.linalg.norm(centre - last_centre))
-            last_centre = centre
+            stats.add_frame(c.stamp_ns, T, depth, episode)
 
     def resolve(final: bool) -> None:
         """Give poses to waiting frames whose TF has arrived; drop the hopeless ones."""
@@ -295,13 +264,13 @@ def ingest_log(reader: LogReader, topics: list[TopicInfo], choice: TopicChoice, 
                     return
                 waiting.popleft()
                 reason = "no pose at the image stamp (TF/pose would need extrapolation or is missing)"
-                stats.dropped[reason] += 1
+                stats.drop(reason)
                 final_failures[str(e)] += 1
                 _check_clocks(stats, final_failures, p, tf, poses, cam_frame, choice)
                 continue
             waiting.popleft()
             if not np.all(np.isfinite(T)):
-                stats.dropped["non-finite pose"] += 1
+                stats.drop("non-finite pose")
                 continue
             stats.world_frame, stats.camera_frame = poses.world_frame(cam_frame), cam_frame
             fut = pool.submit(_encode, p.colour, p.depth, und, intr, cfg)
@@ -314,7 +283,7 @@ def ingest_log(reader: LogReader, topics: list[TopicInfo], choice: TopicChoice, 
         nonlocal n_pairs
         n_pairs += 1
         if (n_pairs - 1) % max(1, cfg.stride):
-            stats.dropped["skipped by --stride"] += 1
+            stats.drop("skipped by --stride")
             return
         waiting.append(_Pending(c, d))
 
@@ -357,10 +326,10 @@ def ingest_log(reader: LogReader, topics: list[TopicInfo], choice: TopicChoice, 
                         first_colour_stamp = msg.stamp_ns
                     rel = (msg.stamp_ns - first_colour_stamp) * 1e-9
                     if cfg.start_s is not None and rel < cfg.start_s:
-                        stats.dropped["before --start"] += 1
+                        stats.drop("before --start")
                         continue
                     if cfg.end_s is not None and rel > cfg.end_s:
-                        stats.dropped["after --end"] += 1
+                        stats.drop("after --end")
                         continue
                     pairs = pairer.push_colour(msg)
                 else:
@@ -381,12 +350,12 @@ def ingest_log(reader: LogReader, topics: list[TopicInfo], choice: TopicChoice, 
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
     for k, v in pairer.dropped.items():
-        stats.dropped[k] += v
+        stats.drop(k, v)
     if stats.written == 0:
         _explain_nothing_written(stats, pairer, final_failures, tf, choice)
     if tf.conflicts:
         stats.warnings.append("TF frames with two parents (the first one kept): " + ", ".join(sorted(tf.conflicts)))
-    return stats
+    return stats.finish()
 
 
 def _depth_info_topic(topics: list[TopicInfo], choice: TopicChoice) -> str | None:

@@ -81,7 +81,7 @@ def topic_kind(topic: str, msgtype: str) -> str:
     return kind
 
 
-def sniff(path: Path) -> str:
+def _sniff(path: Path) -> str:
     """Storage type of a file from its header: ``ros1``, ``mcap``, ``sqlite3``.
 
     Raises:
@@ -109,7 +109,7 @@ def sniff(path: Path) -> str:
     raise InputError(f"{path}: not a ROS log (header is neither ROS 1 bag, MCAP nor SQLite); is the file complete?")
 
 
-def mcap_profile(path: Path) -> str | None:
+def _mcap_profile(path: Path) -> str | None:
     """The profile string of an MCAP file's header record (``ros2``, ``""`` for Foxglove...)."""
     try:
         with open(path, "rb") as f:
@@ -227,17 +227,18 @@ class RosbagReader:
         self.is_ros1, files, note = self._resolve()
         self._files = files  # (given path, storage type) of each storage file
         self._open_paths = self._openable(files)
-        self._reader = AnyReader(self._open_paths, default_typestore=ros1_typestore() if self.is_ros1
-                                 else get_typestore(Stores.ROS2_HUMBLE))
+        default = ros1_typestore() if self.is_ros1 else get_typestore(Stores.ROS2_HUMBLE)
         try:
+            # Logs without embedded definitions (ROS 2 Humble sqlite3) use the standard ones.
+            self._reader = AnyReader(self._open_paths, default_typestore=default)
             self._reader.open()
         except _READ_ERRORS as e:
+            error = self._open_error(e)
             self._cleanup()
-            raise self._open_error(e) from None
+            raise error from None
         except BaseException:
             self._cleanup()
             raise
-        self._complete_typestore()
         self.description = self._describe(note)
 
     # -- opening --------------------------------------------------------------------------------
@@ -252,7 +253,7 @@ class RosbagReader:
             if p.is_dir():
                 found = sorted(x for x in p.iterdir() if x.suffix in (".db3", ".mcap") and x.is_file())
                 if (p / "metadata.yaml").is_file():
-                    kinds = {sniff(x) for x in found} or {"dir"}
+                    kinds = {_sniff(x) for x in found} or {"dir"}
                     files.append((p, "dir:" + "/".join(sorted(kinds))))
                     for x in found:
                         self._check_mcap(x)
@@ -260,22 +261,22 @@ class RosbagReader:
                 if not found:
                     raise InputError(f"{p}: not a ROS 2 bag directory (no metadata.yaml and no .db3/.mcap files)")
                 note = " without metadata.yaml, storage files read directly"
-                files.extend((x, sniff(x)) for x in found)
+                files.extend((x, _sniff(x)) for x in found)
             else:
-                files.append((p, sniff(p)))
+                files.append((p, _sniff(p)))
         for f, kind in files:
             if kind == "mcap":
                 self._check_mcap(f)
-        ros1 = {kind == "ros1" for _, kind in files}
-        if len(ros1) > 1:
+        is_ros1 = files[0][1] == "ros1"
+        if any((kind == "ros1") != is_ros1 for _, kind in files):
             raise InputError("inputs mix ROS 1 bags and ROS 2 logs; ingest them separately")
-        if not ros1.pop() and sum(k.startswith("dir") for _, k in files) and len(files) > 1:
+        if len(files) > 1 and any(kind.startswith("dir") for _, kind in files):
             raise InputError("give one ROS 2 bag directory at a time (its split files are read together)")
-        return files[0][1] == "ros1", files, note
+        return is_ros1, files, note
 
     @staticmethod
     def _check_mcap(path: Path) -> None:
-        profile = mcap_profile(path)
+        profile = _mcap_profile(path)
         if profile is not None and profile != "ros2":
             raise NotRos2Mcap(f"{path}: MCAP profile is {profile!r}, not 'ros2' (a Foxglove MCAP?); "
                               "read it with the Foxglove MCAP reader (--format mcap)")
@@ -314,8 +315,9 @@ class RosbagReader:
             mcaps = sorted(path.glob("*.mcap"))
         if mcaps and any(w in text for w in ("magic", "footer", "Truncated", "summary", "MCAP")):
             names = " ".join(str(m) for m in mcaps)
+            target = mcaps[0] if len(mcaps) == 1 else "FILE"
             return InputError(f"{names}: MCAP file is truncated or was not closed (interrupted recording?) ({text}); "
-                              f"recover it with `mcap recover FILE -o fixed.mcap` and read the fixed file "
+                              f"recover it with `mcap recover {target} -o fixed.mcap` and read the fixed file "
                               f"(`ros2 bag reindex` a bag folder afterwards to rebuild its metadata.yaml)")
         if path.is_dir():
             return InputError(f"{path}: cannot read ROS 2 bag ({text}); if the recording was interrupted or "
@@ -333,18 +335,6 @@ class RosbagReader:
             except Exception:
                 return given
         return None
-
-    def _complete_typestore(self) -> None:
-        """Add standard definitions for message types the log does not define (mixed logs)."""
-        store = self._reader.typestore
-        missing = {c.msgtype for c in self._reader.connections} - store.fielddefs.keys()
-        if not missing:
-            return
-        default = ros1_typestore() if self.is_ros1 else get_typestore(Stores.ROS2_HUMBLE)
-        try:
-            store.register({k: v for k, v in default.fielddefs.items() if k not in store.fielddefs})
-        except TypesysError as e:
-            log.debug("could not complete the typestore: %s", e)
 
     def _describe(self, note: str) -> str:
         if self.is_ros1:
@@ -398,7 +388,7 @@ class RosbagReader:
             msg = self._reader.deserialize(raw, conn.msgtype)
         except StopIteration:
             return
-        except _READ_ERRORS as e:
+        except (*_READ_ERRORS, KeyError) as e:
             log.warning("%s: cannot read the first message of %s: %s", self.paths[0], info.name, e)
             return
         finally:
@@ -449,7 +439,7 @@ class RosbagReader:
             conn, log_ns, raw = item
             try:
                 msg = self._reader.deserialize(raw, conn.msgtype)
-            except _READ_ERRORS as e:
+            except (*_READ_ERRORS, KeyError) as e:
                 raise InputError(f"{self.paths[0]}: topic {conn.topic}: cannot decode a {conn.msgtype} message "
                                  f"({e}); the log is damaged or its message definition is wrong") from None
             yield from self._convert(kinds[(conn.topic, conn.msgtype)], conn.topic, int(log_ns), msg)

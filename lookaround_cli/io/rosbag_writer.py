@@ -27,6 +27,7 @@ from rosbags.rosbag1 import Writer as Writer1
 from rosbags.rosbag2 import StoragePlugin, Writer as Writer2
 from rosbags.typesys import Stores, get_typestore
 
+from lookaround_cli.errors import OutputExistsError
 from lookaround_cli.geometry.camera import Intrinsics
 from lookaround_cli.geometry.se3 import to_quat_trans
 from lookaround_cli.io.rosbag_reader import ros1_typestore
@@ -101,11 +102,11 @@ def image_payload(array: np.ndarray, encoding: str, step: int | None = None,
         px = np.empty((h, w), np.uint8)
         for k, (dy, dx) in enumerate(((0, 0), (0, 1), (1, 0), (1, 1))):
             px[dy::2, dx::2] = a[dy::2, dx::2, tile[k]]
-    elif encoding.startswith("bgr"):
-        px = a[..., ::-1]
     elif channels == 4:
         alpha = np.full((h, w, 1), 255, np.uint8)
         px = np.concatenate([a[..., ::-1] if encoding == "bgra8" else a, alpha], axis=2)
+    elif encoding.startswith("bgr"):
+        px = a[..., ::-1]
     else:
         px = a
     px = np.ascontiguousarray(px, dtype=np.dtype(dtype).newbyteorder(">" if bigendian else "<"))
@@ -129,13 +130,18 @@ class RosLogWriter:
         storage: ``"ros1"``, ``"sqlite3"``, ``"mcap"``, or ``"auto"`` (``.bag`` suffix -> ROS 1,
             otherwise a ROS 2 MCAP bag).
 
-    Use as a context manager; on an exception the log is left unfinished (as an interrupted
-    recording would be). Stamps and log times are integer nanoseconds; the log (receive) time
-    defaults to the header stamp.
+    Use as a context manager; on an exception the log is left unfinished (see :meth:`abort`).
+    Stamps and log times are integer nanoseconds; the log (receive) time defaults to the header
+    stamp. ROS 2 bags get rosbag2 metadata version 9 (the newest rosbags writes).
+
+    Raises:
+        OutputExistsError: if ``path`` exists.
     """
 
     def __init__(self, path: Path | str, storage: str = "auto") -> None:
         self.path = Path(path)
+        if self.path.exists():
+            raise OutputExistsError(f"{self.path}: exists; ROS logs are never overwritten, choose another path or delete it")
         self.storage = _storage_of(self.path, storage)
         self.is_ros1 = self.storage == "ros1"
         self.typestore = ros1_typestore() if self.is_ros1 else get_typestore(Stores.ROS2_HUMBLE)
@@ -168,7 +174,11 @@ class RosLogWriter:
             self._writer.close()
 
     def abort(self) -> None:
-        """Stop without writing the index: the log looks like an interrupted recording."""
+        """Stop without finishing the log, as an interrupted recording would.
+
+        ROS 1: an unindexed bag (needs ``rosbag reindex``); ROS 2: no ``metadata.yaml``, an MCAP
+        file without its summary and footer, or an sqlite3 file without the uncommitted messages.
+        """
         if self._open:
             self._open = False
             self._writer.abort()

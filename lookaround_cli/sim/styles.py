@@ -1,0 +1,323 @@
+"""Style families: everything that makes a "source" world look and measure unlike a "target" world.
+
+A style fixes colour palettes and procedural textures per material role, which part templates the
+furniture is built from (and their size range), the lighting, the camera (height, field of view)
+and the sensor noise. The ``source`` family plays the role of the detector's training world (the
+paper's COCO-pretrained detector) and ``target`` the robot's own environment; ``plain`` is an
+untextured, noise-free family for tests.
+"""
+
+from __future__ import annotations
+
+import copy
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lookaround_cli.errors import InputError
+from lookaround_cli.sim.materials import Material
+from lookaround_cli.sim.noise import ColorNoiseConfig, DepthNoiseConfig
+
+RGB = tuple[float, float, float]
+
+
+def _c(*hexes: str) -> tuple[RGB, ...]:
+    return tuple(tuple(int(h[i:i + 2], 16) / 255.0 for i in (0, 2, 4)) for h in hexes)  # type: ignore[misc]
+
+
+@dataclass
+class LightingStyle:
+    """Lighting of a scene.
+
+    Attributes:
+        ambient: ambient light level (linear, relative).
+        lamp_intensity: intensity of each room's ceiling lamp at 1 m (linear, relative).
+        lamp_color: lamp colour (linear RGB gains).
+        lamp_falloff_m: distance at which a lamp's light has halved (m).
+        sun_direction: direction the window light travels (world, need not be unit).
+        sun_intensity: intensity of that directional light (no shadows; it mimics daylight).
+        sun_color: its colour.
+        exposure: final gain before tone mapping.
+        shadows: cast shadow rays towards the lamps (slower).
+    """
+
+    ambient: float = 0.35
+    lamp_intensity: float = 0.9
+    lamp_color: RGB = (1.0, 0.97, 0.92)
+    lamp_falloff_m: float = 2.5
+    sun_direction: tuple[float, float, float] = (0.4, 0.25, -0.9)
+    sun_intensity: float = 0.35
+    sun_color: RGB = (1.0, 1.0, 1.0)
+    exposure: float = 1.0
+    shadows: bool = False
+
+    def to_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
+
+    @staticmethod
+    def from_dict(d: dict) -> "LightingStyle":
+        base = LightingStyle()
+        kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items() if hasattr(base, k)}
+        return LightingStyle(**kw)
+
+
+@dataclass
+class CameraStyle:
+    """Camera mounting and optics.
+
+    Attributes:
+        height_m: optical centre above the floor (m); the paper's Habitat setting is 0.88.
+        hfov_deg: horizontal field of view (degrees); the paper's setting is 79.
+        pitch_deg: downward tilt (degrees, positive looks down).
+        width, height: default image size (px).
+    """
+
+    height_m: float = 0.88
+    hfov_deg: float = 79.0
+    pitch_deg: float = 0.0
+    width: int = 320
+    height: int = 240
+
+
+@dataclass
+class ApartmentStyle:
+    """Ranges the apartment generator samples from (metres).
+
+    Attributes:
+        width_m, depth_m: outer size ranges.
+        rooms: inclusive range of the number of rooms.
+        wall_height_m: ceiling height range.
+        door_width_m: door width range.
+        min_room_m: smallest room side.
+        clutter: mean number of clutter items per support surface.
+    """
+
+    width_m: tuple[float, float] = (8.0, 11.0)
+    depth_m: tuple[float, float] = (6.5, 9.0)
+    rooms: tuple[int, int] = (4, 6)
+    wall_height_m: tuple[float, float] = (2.5, 2.8)
+    door_width_m: tuple[float, float] = (0.85, 1.0)
+    min_room_m: float = 2.5
+    clutter: float = 1.5
+
+
+@dataclass
+class Style:
+    """A style family.
+
+    Attributes:
+        name: family name.
+        description: one line for people.
+        palettes: material role -> candidate sRGB colours.
+        textures: material role -> candidate ``(kind, scale_m, strength)`` patterns.
+        color_jitter: relative random change of each picked colour.
+        templates: task or distractor category -> {template name: weight}.
+        size_range: relative scale range applied to object dimensions.
+        lighting: the lighting.
+        camera: the camera.
+        depth_noise, color_noise: the sensor noise.
+        apartment: the layout ranges.
+    """
+
+    name: str
+    description: str
+    palettes: dict[str, tuple[RGB, ...]]
+    textures: dict[str, tuple[tuple[str, float, float], ...]]
+    color_jitter: float = 0.06
+    templates: dict[str, dict[str, float]] = field(default_factory=dict)
+    size_range: tuple[float, float] = (0.9, 1.1)
+    lighting: LightingStyle = field(default_factory=LightingStyle)
+    camera: CameraStyle = field(default_factory=CameraStyle)
+    depth_noise: DepthNoiseConfig = field(default_factory=DepthNoiseConfig)
+    color_noise: ColorNoiseConfig = field(default_factory=ColorNoiseConfig)
+    apartment: ApartmentStyle = field(default_factory=ApartmentStyle)
+
+    def material(self, role: str, rng: np.random.Generator) -> Material:
+        """Sample a material for a role (``wall``, ``fabric``, ``foliage``...).
+
+        Unknown roles fall back to ``misc``.
+        """
+        pal = self.palettes.get(role) or self.palettes["misc"]
+        tex = self.textures.get(role) or (("plain", 0.5, 0.1),)
+        rgb = np.asarray(pal[int(rng.integers(len(pal)))], float)
+        rgb = np.clip(rgb * (1.0 + self.color_jitter * rng.standard_normal(3)), 0.0, 1.0)
+        kind, scale, strength = tex[int(rng.integers(len(tex)))]
+        if kind == "emissive":
+            return Material(tuple(rgb), "emissive", 1.0, 0.0)
+        second = None
+        if kind in ("tiles", "checker", "stripes"):
+            alt = np.asarray(pal[int(rng.integers(len(pal)))], float)
+            second = tuple(np.clip(0.5 * alt + 0.5 * rgb * 0.55, 0, 1)) if kind != "tiles" else tuple(np.clip(rgb * 0.6 + 0.25, 0, 1))
+        return Material(tuple(float(c) for c in rgb), kind, float(scale * rng.uniform(0.8, 1.25)), float(strength),
+                        second, int(rng.integers(1 << 20)))
+
+    def pick_template(self, category: str, rng: np.random.Generator, available: list[str]) -> str:
+        """Choose a template of ``category`` by this style's weights (uniform when unset)."""
+        w = self.templates.get(category, {})
+        weights = np.array([float(w.get(t, 1.0 if not w else 0.0)) for t in available])
+        if weights.sum() <= 0:
+            weights = np.ones(len(available))
+        return available[int(rng.choice(len(available), p=weights / weights.sum()))]
+
+
+_SOURCE = Style(
+    name="source",
+    description="bright, clean apartments: white walls, wood floors, saturated fabrics, neutral light, low noise",
+    palettes={
+        "wall": _c("ECE9E1", "F5F5F0", "DCE4EB", "EEE2CE", "E6EEE2"),
+        "ceiling": _c("F8F8F6"),
+        "floor_wood": _c("A06E46", "B98C5F", "8C5F3C", "C8A070"),
+        "floor_tile": _c("DCDCD7", "C8CDD2", "E6E0D2"),
+        "floor_carpet": _c("BEB4A5", "AAAFB9", "C8BEAA"),
+        "fabric": _c("3C5A96", "963232", "78787D", "467A5A", "C8BEAA", "2F4F6F"),
+        "leather": _c("5A3C28", "2A2A2A", "7A4A2A"),
+        "wood": _c("AA784B", "BE9664", "785537", "D2B48C"),
+        "wood_dark": _c("503723", "3C2D23", "5A4030"),
+        "metal": _c("AAAAAF", "3C3C41", "C8C8C8"),
+        "ceramic": _c("F5F5F5", "EBEBE6"),
+        "foliage": _c("3C8C32", "287828", "5AA03C", "2E6B2E"),
+        "trunk": _c("6B4A2B", "5A3D22"),
+        "pot": _c("B45A3C", "E6E6E6", "3C3C3C", "96785A"),
+        "soil": _c("3A2A1E"),
+        "screen": _c("0F0F14", "141418"),
+        "bedding": _c("E6E6EB", "7896C8", "C87878", "A0BEA0", "D2C8B4"),
+        "pillow": _c("FAFAFA", "DCC8B4", "C8D2E6"),
+        "rug": _c("963C32", "3C5078", "BEAA82", "5A7850"),
+        "misc": _c("C83C3C", "3C78C8", "E6C832", "46A046", "8C8C8C", "D2B48C", "6E4696", "F0F0F0"),
+        "book": _c("B43232", "3250A0", "329650", "D2AA3C", "6E3C8C", "E6E6E6", "282828"),
+        "window": _c("D2E6FF", "C8DCF5"),
+        "lamp": _c("FFFAEB"),
+        "shade": _c("F0E6D2", "FAFAF5", "D2C8B4"),
+    },
+    textures={
+        "wall": (("plain", 0.6, 0.08),),
+        "ceiling": (("plain", 0.8, 0.04),),
+        "floor_wood": (("planks", 0.18, 0.5),),
+        "floor_tile": (("tiles", 0.45, 0.5),),
+        "floor_carpet": (("fabric", 0.3, 0.25),),
+        "fabric": (("fabric", 0.25, 0.3), ("plain", 0.4, 0.15)),
+        "leather": (("plain", 0.3, 0.2),),
+        "wood": (("planks", 0.12, 0.35), ("plain", 0.3, 0.15)),
+        "wood_dark": (("planks", 0.1, 0.3),),
+        "foliage": (("marble", 0.08, 0.5),),
+        "bedding": (("fabric", 0.2, 0.25), ("plain", 0.5, 0.1)),
+        "rug": (("fabric", 0.15, 0.4), ("stripes", 0.3, 0.5)),
+        "window": (("emissive", 1.0, 0.0),),
+        "lamp": (("emissive", 1.0, 0.0),),
+        "screen": (("screen", 1.0, 0.0),),
+        "shade": (("fabric", 0.2, 0.2),),
+    },
+    color_jitter=0.05,
+    templates={
+        "couch": {"sofa": 3, "loveseat": 2, "sectional": 1, "modern": 1},
+        "potted plant": {"bush": 3, "tall": 2, "snake": 1, "small": 1},
+        "bed": {"double": 3, "single": 2, "platform": 1},
+        "toilet": {"floor": 4, "compact": 2, "wallhung": 1},
+        "tv": {"stand": 3, "legs": 2, "wall": 1, "crt": 0},
+        "dining table": {"rect4": 3, "round": 2, "trestle": 1},
+    },
+    size_range=(0.92, 1.08),
+    lighting=LightingStyle(ambient=0.32, lamp_intensity=1.0, lamp_color=(1.0, 0.98, 0.95), sun_direction=(0.5, 0.3, -0.8),
+                           sun_intensity=0.35, exposure=1.05),
+    camera=CameraStyle(height_m=0.88, hfov_deg=79.0),
+    depth_noise=DepthNoiseConfig(sigma_base_m=0.0005, sigma_quadratic=0.001, edge_dropout=0.2, random_dropout=0.0005),
+    color_noise=ColorNoiseConfig(read_std=0.003, shot_std=0.006, exposure_jitter=0.02),
+)
+
+_TARGET = Style(
+    name="target",
+    description="dim, warm, patterned homes: coloured and striped walls, tiles and carpet, muted fabrics, "
+                "other furniture shapes, higher camera, narrower lens, noisier sensor",
+    palettes={
+        "wall": _c("46606A", "B49650", "5F5A55", "96554F", "6F7F5A", "8A7A9A"),
+        "ceiling": _c("E6DCC8", "D2CDC3"),
+        "floor_wood": _c("4A3020", "5A3A28", "6A4A35"),
+        "floor_tile": _c("2E2E33", "B4AA96", "7A2E2A", "3C4A5A"),
+        "floor_carpet": _c("5A6478", "6E5A50", "4A5A4A"),
+        "fabric": _c("B4962D", "6B7A3C", "6E3C5A", "A0826E", "3C4650", "8C4A2D"),
+        "leather": _c("B4824B", "8C5A32", "D2A064"),
+        "wood": _c("3C2819", "5A3C28", "A08C6E", "2A2A2A"),
+        "wood_dark": _c("1E1E1E", "32281E"),
+        "metal": _c("B4963C", "2A2A2A", "8C8C96"),
+        "ceramic": _c("E6DCC3", "1E1E1E", "B4C8C8"),
+        "foliage": _c("4A5A28", "5A3C5A", "6E7A32", "2E4A3C"),
+        "trunk": _c("3A2A1A", "8A7A6A"),
+        "pot": _c("8C3C28", "2A3C5A", "C8B496", "5A5A32"),
+        "soil": _c("2A201A"),
+        "screen": _c("1E1E28", "28283A"),
+        "bedding": _c("6E3C3C", "3C5A5A", "B4A082", "5A506E", "8C8C6E"),
+        "pillow": _c("B4963C", "6E3C5A", "DCD2BE"),
+        "rug": _c("6E2828", "282850", "A08C50", "3C3C3C"),
+        "misc": _c("A03C28", "284664", "C8A028", "3C6E3C", "5A5A5A", "8C7050", "502850", "C8C8B4"),
+        "book": _c("6E2828", "283C6E", "3C5A32", "A08228", "3C1E3C", "B4AA96", "1E1E1E"),
+        "window": _c("FFE6BE", "F0D2AA"),
+        "lamp": _c("FFD296"),
+        "shade": _c("B48C50", "6E3C28", "DCC8A0"),
+    },
+    textures={
+        "wall": (("stripes", 0.25, 0.35), ("marble", 0.8, 0.25), ("plain", 0.5, 0.2), ("checker", 0.15, 0.2)),
+        "ceiling": (("plain", 0.5, 0.1),),
+        "floor_wood": (("planks", 0.09, 0.7),),
+        "floor_tile": (("checker", 0.35, 0.8), ("tiles", 0.25, 0.6)),
+        "floor_carpet": (("marble", 0.5, 0.3), ("fabric", 0.12, 0.5)),
+        "fabric": (("stripes", 0.12, 0.5), ("checker", 0.08, 0.4), ("fabric", 0.08, 0.6), ("marble", 0.3, 0.3)),
+        "leather": (("marble", 0.2, 0.25),),
+        "wood": (("planks", 0.06, 0.6), ("marble", 0.3, 0.3)),
+        "wood_dark": (("planks", 0.05, 0.5),),
+        "ceramic": (("plain", 0.2, 0.05), ("tiles", 0.1, 0.3)),
+        "foliage": (("stripes", 0.04, 0.5), ("marble", 0.05, 0.7)),
+        "pot": (("stripes", 0.05, 0.6), ("checker", 0.05, 0.5), ("plain", 0.2, 0.2)),
+        "bedding": (("checker", 0.15, 0.5), ("stripes", 0.1, 0.5), ("fabric", 0.1, 0.5)),
+        "rug": (("checker", 0.2, 0.6), ("marble", 0.2, 0.5)),
+        "window": (("emissive", 1.0, 0.0),),
+        "lamp": (("emissive", 1.0, 0.0),),
+        "screen": (("screen", 1.0, 0.0),),
+        "shade": (("stripes", 0.05, 0.4),),
+    },
+    color_jitter=0.1,
+    templates={
+        "couch": {"sofa": 1, "loveseat": 1, "sectional": 3, "modern": 3},
+        "potted plant": {"bush": 1, "tall": 2, "snake": 3, "small": 2},
+        "bed": {"double": 1, "single": 1, "platform": 3},
+        "toilet": {"floor": 1, "compact": 2, "wallhung": 3},
+        "tv": {"stand": 1, "legs": 1, "wall": 3, "crt": 2},
+        "dining table": {"rect4": 1, "round": 3, "trestle": 2},
+    },
+    size_range=(0.85, 1.2),
+    lighting=LightingStyle(ambient=0.18, lamp_intensity=0.8, lamp_color=(1.0, 0.8, 0.55), lamp_falloff_m=2.0,
+                           sun_direction=(-0.7, 0.6, -0.4), sun_intensity=0.55, sun_color=(1.0, 0.9, 0.75), exposure=0.95,
+                           shadows=True),
+    camera=CameraStyle(height_m=1.05, hfov_deg=69.0, pitch_deg=8.0),
+    depth_noise=DepthNoiseConfig(sigma_base_m=0.002, sigma_quadratic=0.0035, max_range_m=6.0, far_dropout_start_m=4.0,
+                                 edge_dropout=0.7, random_dropout=0.005),
+    color_noise=ColorNoiseConfig(read_std=0.012, shot_std=0.025, exposure_jitter=0.06, white_balance=(1.06, 1.0, 0.9),
+                                 saturation=0.85, blur_sigma_px=0.6, vignette=0.25, jpeg_quality=80),
+    apartment=ApartmentStyle(width_m=(7.5, 10.5), depth_m=(6.0, 8.5), wall_height_m=(2.4, 2.9), clutter=2.5),
+)
+
+_PLAIN = Style(
+    name="plain",
+    description="untextured, evenly lit, noise-free (for tests)",
+    palettes={k: (v[0],) for k, v in _SOURCE.palettes.items()},
+    textures={"window": (("emissive", 1.0, 0.0),), "lamp": (("emissive", 1.0, 0.0),)},
+    color_jitter=0.0,
+    templates={},
+    size_range=(1.0, 1.0),
+    lighting=LightingStyle(ambient=0.5, lamp_intensity=0.5, sun_intensity=0.2),
+    camera=CameraStyle(),
+    depth_noise=DepthNoiseConfig(enabled=False),
+    color_noise=ColorNoiseConfig(enabled=False),
+)
+
+STYLES: dict[str, Style] = {s.name: s for s in (_SOURCE, _TARGET, _PLAIN)}
+
+
+def get_style(name: str) -> Style:
+    """A fresh copy of a registered style.
+
+    Raises:
+        InputError: for an unknown style name.
+    """
+    if name not in STYLES:
+        raise InputError(f"unknown style {name!r}; choose one of: {', '.join(STYLES)}")
+    return copy.deepcopy(STYLES[name])
