@@ -70,3 +70,16 @@ def test_unsorted_samples_and_leading_slash_and_conflicts():
     gap.add("w", "b", rz(0), 5 * S, static=False)
     with pytest.raises(TfLookupError, match="gap"):
         gap.lookup("w", "b", 2 * S)
+
+
+def test_quaternion_conversion_matches_scipy_for_unnormalised_input():
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        q, t = rng.normal(size=4) * 3, rng.normal(size=3)
+        T = from_quat_trans(q, t)
+        np.testing.assert_allclose(T[:3, :3], Rotation.from_quat(q / np.linalg.norm(q)).as_matrix(), atol=1e-12)
+        np.testing.assert_allclose(T[:3, 3], t)
+    with pytest.raises(ValueError):
+        from_quat_trans([0, 0, 0, 0], [0, 0, 0])
+    with pytest.raises(ValueError):
+        from_quat_trans([np.nan, 0, 0, 1], [0, 0, 0])

@@ -32,11 +32,19 @@ def from_quat_trans(quat_xyzw: np.ndarray, translation: np.ndarray) -> np.ndarra
     Raises:
         ValueError: if the quaternion has zero or non-finite norm.
     """
-    q = np.asarray(quat_xyzw, dtype=np.float64)
-    n = np.linalg.norm(q)
-    if not np.isfinite(n) or n < 1e-12:
-        raise ValueError(f"invalid quaternion {q.tolist()}")
-    return make_transform(Rotation.from_quat(q / n).as_matrix(), np.asarray(translation, float))
+    x, y, z, w = (float(v) for v in quat_xyzw)
+    n2 = x * x + y * y + z * z + w * w
+    if not (n2 > 1e-24) or n2 == float("inf"):
+        raise ValueError(f"invalid quaternion {[x, y, z, w]}")
+    s = 2.0 / n2  # plain arithmetic: this runs for every TF message of a log (scipy costs ~50x more)
+    T = np.eye(4)
+    T[:3, :3] = (
+        (1 - s * (y * y + z * z), s * (x * y - z * w), s * (x * z + y * w)),
+        (s * (x * y + z * w), 1 - s * (x * x + z * z), s * (y * z - x * w)),
+        (s * (x * z - y * w), s * (y * z + x * w), 1 - s * (x * x + y * y)),
+    )
+    T[:3, 3] = translation
+    return T
 
 
 def to_quat_trans(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -22,7 +22,9 @@ import datetime as _dt
 import json
 import os
 import shutil
+from collections import deque
 from collections.abc import Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -287,6 +289,21 @@ class DatasetWriter:
         (self.tmp / "depth").mkdir()
         self._frames = open(self.tmp / "frames.jsonl", "w")
         self._closed = False
+        # Image files are written by two I/O threads (file creation dominates on slow disks);
+        # at most _MAX_PENDING writes are in flight, errors surface at the next call or at close().
+        self._io = ThreadPoolExecutor(max_workers=2, thread_name_prefix="dataset-io")
+        self._pending: deque[Future] = deque()
+
+    _MAX_PENDING = 16
+
+    def _write_file(self, rel: str, data: bytes) -> None:
+        self._pending.append(self._io.submit((self.tmp / rel).write_bytes, data))
+        while len(self._pending) > self._MAX_PENDING or (self._pending and self._pending[0].done()):
+            self._pending.popleft().result()
+
+    def _drain_io(self) -> None:
+        while self._pending:
+            self._pending.popleft().result()
 
     def __enter__(self) -> "DatasetWriter":
         return self
@@ -365,8 +382,8 @@ class DatasetWriter:
             depth_png = encode_depth_png(depth_m)
         rgb_rel = f"rgb/{idx:06d}.{ext}"
         depth_rel = f"depth/{idx:06d}.png"
-        (self.tmp / rgb_rel).write_bytes(data)
-        (self.tmp / depth_rel).write_bytes(depth_png)
+        self._write_file(rgb_rel, data)
+        self._write_file(depth_rel, depth_png)
         rec = FrameRecord(idx, fid, int(stamp_ns), camera, episode, rgb_rel, depth_rel, T, dict(extra or {}))
         self._frames.write(json.dumps(rec.to_json()) + "\n")
         self._ids.add(fid)
@@ -376,6 +393,7 @@ class DatasetWriter:
     def iter_written(self) -> Iterator[dict]:
         """The frame lines written so far (as dicts), in order."""
         self._frames.flush()
+        self._drain_io()
         with open(self.tmp / "frames.jsonl") as f:
             for line in f:
                 yield json.loads(line)
@@ -401,6 +419,12 @@ class DatasetWriter:
         if self._closed:
             return self.root
         self._frames.close()
+        try:
+            self._drain_io()
+        except BaseException:
+            self.abort()
+            raise
+        self._io.shutdown()
         if self.count == 0:
             self.abort()
             raise InputError("no frames to write: every frame was dropped (see the reasons above)")
@@ -431,5 +455,7 @@ class DatasetWriter:
         """Remove the temporary folder; the target is left as it was."""
         if not self._frames.closed:
             self._frames.close()
+        self._io.shutdown(wait=True, cancel_futures=True)
+        self._pending.clear()
         shutil.rmtree(self.tmp, ignore_errors=True)
         self._closed = True
