@@ -255,6 +255,18 @@ def prepare_output(out: Path | str, overwrite: bool) -> Path:
     return out
 
 
+def _remove_stale_partials(root: Path) -> None:
+    """Delete temporary folders left by killed writers of ``root`` (their process no longer exists)."""
+    for p in root.parent.glob(f".{root.name}.partial-*"):
+        try:
+            pid = int(p.name.rsplit("-", 1)[1])
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            shutil.rmtree(p, ignore_errors=True)
+        except (ValueError, PermissionError):
+            continue
+
+
 class DatasetWriter:
     """Stream frames into a new canonical dataset.
 
@@ -283,6 +295,7 @@ class DatasetWriter:
         self.extra_meta: dict[str, Any] = {}
         self._ids: set[str] = set()
         self.tmp = self.root.parent / f".{self.root.name}.partial-{os.getpid()}"
+        _remove_stale_partials(self.root)
         if self.tmp.exists():
             shutil.rmtree(self.tmp)
         (self.tmp / "rgb").mkdir(parents=True)
