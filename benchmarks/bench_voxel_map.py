@@ -198,8 +198,9 @@ def main() -> None:
         bl = frames[: args.baseline_frames]
         dict_fps, dict_map = time_baseline(DictMap, bl)
         kd_fps, _ = time_baseline(KDTreeMap, bl)
-        # Same result: the baseline's voxels and counts match ours on the same frames (up to the
-        # odd point within 1e-6 voxel of a face, float32 vs float64).
+        # Same result: the baseline's voxels match ours on the same frames, up to points lying
+        # exactly on a voxel face (float32 vs float64 tie-breaking; the livingroom's frame 0 has
+        # the identity pose and millimetre depth, so thousands of its points sit on z = k * 5 cm).
         check = SemanticVoxelMap.build(bl, K).voxels()
         ours_keys = {tuple(x) for x in check.ijk.tolist()}
         agree = len(ours_keys & set(dict_map.vox)) / max(len(ours_keys | set(dict_map.vox)), 1)
@@ -215,6 +216,22 @@ def main() -> None:
               f"{r['batch_fps']:.1f} batch; python-dict {dict_fps:.2f} (x{r['speedup_vs_python_dict']:.0f}), "
               f"kdtree {kd_fps:.2f} (x{r['speedup_vs_kdtree']:.0f}); {points:.0f} points/frame, "
               f"{r['detections_per_frame']:.1f} dets/frame, voxel agreement {agree:.4f}")
+    # Many small detections (per-mask overhead): 20 random 100x100 px masks per frame.
+    many = []
+    for depth, intr, T in raw:
+        masks = np.zeros((20, intr.height, intr.width), bool)
+        for n in range(20):
+            y, x = rng.integers(0, intr.height - 100), rng.integers(0, intr.width - 100)
+            masks[n, y:y + 100, x:x + 100] = True
+        probs = rng.dirichlet(np.ones(K + 1), size=20).astype(np.float32)
+        probs /= probs.sum(axis=1, keepdims=True)
+        labels = probs[:, 1:].argmax(axis=1) + 1
+        many.append((depth, intr, T, FrameDetections(masks, probs, probs[np.arange(20), labels], labels)))
+    ours, _ = time_ours(many)
+    results["resolutions"]["640x480_20_box_masks"] = {
+        **ours, "detections_per_frame": 20.0,
+        "mask_coverage": float(np.mean([f[3].masks.any(axis=0).mean() for f in many]))}
+    print(f"640x480, 20 box masks/frame: ours {ours['incremental_fps']:.1f} frames/s incremental")
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(results, indent=2) + "\n")
     print(f"wrote {args.out}")

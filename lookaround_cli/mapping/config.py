@@ -29,8 +29,9 @@ class MapConfig:
             are dropped): a point of a mask is kept when
             ``|z - median(z)| <= max(outlier_mad_k * 1.4826 * MAD(z), outlier_min_band)``, where
             ``MAD`` is the median absolute deviation of the mask's depths (1.4826 * MAD estimates
-            the standard deviation of Gaussian depths). It removes mask pixels that bleed onto the
-            background or foreground. ``None`` disables the rejection.
+            the standard deviation of Gaussian depths). Both medians are upper medians of a
+            regular subsample of about 4096 of the mask's pixels. It removes mask pixels that
+            bleed onto the background or foreground. ``None`` disables the rejection.
         outlier_min_band: the smallest accepted half-band (m), so that frontal flat objects
             (MAD near 0) keep their sensor noise. Our choice: 0.10.
         min_mask_points: masks with fewer valid points after erosion and rejection are skipped

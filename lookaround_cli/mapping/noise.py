@@ -209,7 +209,7 @@ class ViewDependentNoise:
     miss_prob: float = 0.0
     min_pixels: int = 50
     seed: int = 0
-    _per_instance: dict[int, tuple[float, int]] = field(default_factory=dict, repr=False)
+    _per_instance: dict[int, tuple[float, int]] = field(default_factory=dict, repr=False, compare=False)
 
     def instance_traits(self, instance_id: int, true_class: int) -> tuple[float, int]:
         """(bad-sector centre azimuth (rad), confuser class) of an instance."""

@@ -98,6 +98,12 @@ def depth_in_range(depth: np.ndarray, config: MapConfig) -> np.ndarray:
     return ok
 
 
+def _median(x: np.ndarray) -> np.float32:
+    """Upper median (no interpolation; several times cheaper than ``np.median`` on small arrays)."""
+    k = x.size // 2
+    return np.float32(np.partition(x, k)[k])
+
+
 def _mask_crop(mask: np.ndarray, depth: np.ndarray, valid: np.ndarray, kernel: np.ndarray | None,
                config: MapConfig) -> tuple[np.ndarray, int, int] | None:
     """The pixels of one mask kept after erosion, the depth range and outlier rejection.
@@ -116,13 +122,12 @@ def _mask_crop(mask: np.ndarray, depth: np.ndarray, valid: np.ndarray, kernel: n
     H, W = mask.shape
     # Everything runs on the mask's bounding box (plus the kernel's reach), so the cost scales
     # with the object, not the image.
-    cols = np.flatnonzero(mask.any(axis=0))
-    if cols.size == 0:
+    bx, by, bw, bh = cv2.boundingRect(mask.view(np.uint8))
+    if bw == 0 or bh == 0:
         return None
-    rows = np.flatnonzero(mask[:, cols[0]:cols[-1] + 1].any(axis=1))
     pad = config.erosion_kernel // 2 + 1
-    y0, y1 = max(rows[0] - pad, 0), min(rows[-1] + 1 + pad, H)
-    x0, x1 = max(cols[0] - pad, 0), min(cols[-1] + 1 + pad, W)
+    y0, y1 = max(by - pad, 0), min(by + bh + pad, H)
+    x0, x1 = max(bx - pad, 0), min(bx + bw + pad, W)
     crop = mask[y0:y1, x0:x1]
     if kernel is not None:
         crop = cv2.erode(crop.view(np.uint8), kernel).view(bool)
@@ -136,8 +141,8 @@ def _mask_crop(mask: np.ndarray, depth: np.ndarray, valid: np.ndarray, kernel: n
             zs = zc[::s, ::s][crop[::s, ::s]]
             if zs.size < 3:
                 zs = zc[crop]
-            med = np.float32(np.median(zs))
-            band = max(config.outlier_mad_k * 1.4826 * float(np.median(np.abs(zs - med))), config.outlier_min_band)
+            med = _median(zs)
+            band = max(config.outlier_mad_k * 1.4826 * float(_median(np.abs(zs - med))), config.outlier_min_band)
             crop &= np.abs(zc - med) <= np.float32(band)
     return crop, int(y0), int(x0)
 
@@ -230,7 +235,8 @@ def voxel_index_image(depth: np.ndarray, intr: Intrinsics, T_world_cam: np.ndarr
 
     The ray of pixel ``(u, v)`` rotated into the world is separable
     (``R[:, 0] * rx[u] + R[:, 1] * ry[v] + R[:, 2]``), so each world coordinate costs one outer
-    sum and one multiply-add per pixel (float32, 1e-6 voxel resolution at 1 km from the origin).
+    sum and one multiply-add per pixel. Coordinates are taken relative to the frame's box, so the
+    float32 resolution (about 3e-5 voxel, under 2 um at 5 cm) does not degrade far from the origin.
 
     Args:
         depth: (H, W) float32 depth (m); invalid pixels must be 0 (they land in the camera's voxel).
