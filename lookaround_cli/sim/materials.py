@@ -93,85 +93,118 @@ class MaterialTable:
             self.strength[i] = float(m.strength)
             self.seed[i] = float(m.seed % 1009) * 7.31
         self.emissive = self.kind == KIND_ID["emissive"]
+        self.inv_scale = (1.0 / self.scale).astype(np.float32)
+        #: amplitude of the low-frequency brightness variation every pixel gets
+        self.noise_amp = np.where(self.kind == KIND_ID["plain"], self.strength, 0.05).astype(np.float32)
+        self.noise_amp[self.emissive] = 0.0
+        self.noise_amp[-1] = 0.0
 
 
-def _hash2(i: np.ndarray, j: np.ndarray) -> np.ndarray:
-    """Integer-lattice hash -> float32 in [0, 1)."""
-    h = (i.astype(np.int64) * 73856093) ^ (j.astype(np.int64) * 19349663)
-    h = (h ^ (h >> 13)) * 1274126177
-    return ((h >> 8) & 0xFFFF).astype(np.float32) * np.float32(1.0 / 65536.0)
+_TILE = 256  # texels per side of the noise tiles
+_TEXELS_PER_UNIT = 8  # one pattern unit spans 8 texels, so the tiles repeat every 32 units
 
 
-def value_noise(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Smooth 2D value noise in [0, 1) at float32 coordinates (lattice period 1)."""
-    ia, ib = np.floor(a), np.floor(b)
-    fa, fb = a - ia, b - ib
-    fa = fa * fa * (3 - 2 * fa)
-    fb = fb * fb * (3 - 2 * fb)
-    i0, j0 = ia.astype(np.int64), ib.astype(np.int64)
-    n00, n10 = _hash2(i0, j0), _hash2(i0 + 1, j0)
-    n01, n11 = _hash2(i0, j0 + 1), _hash2(i0 + 1, j0 + 1)
-    return (n00 + (n10 - n00) * fa) * (1 - fb) + (n01 + (n11 - n01) * fa) * fb
+def _make_tiles() -> tuple[np.ndarray, np.ndarray]:
+    """A smooth value-noise tile and a white-noise tile, (256, 256) float32 in [0, 1], fixed seed."""
+    rng = np.random.default_rng(12345)
+    coarse = rng.random((_TILE // _TEXELS_PER_UNIT, _TILE // _TEXELS_PER_UNIT))
+    # Periodic smooth interpolation of the coarse lattice (smoothstep weights).
+    x = (np.arange(_TILE) + 0.5) / _TEXELS_PER_UNIT - 0.5
+    i0 = np.floor(x).astype(int) % coarse.shape[0]
+    i1 = (i0 + 1) % coarse.shape[0]
+    f = x - np.floor(x)
+    f = f * f * (3 - 2 * f)
+    rows = coarse[i0][:, None, :] * (1 - f)[:, None, None] + coarse[i1][:, None, :] * f[:, None, None]
+    rows = rows[:, 0, :]
+    smooth = rows[:, i0] * (1 - f)[None, :] + rows[:, i1] * f[None, :]
+    smooth = (smooth - smooth.min()) / (smooth.max() - smooth.min())
+    white = rng.random((_TILE, _TILE))
+    return smooth.astype(np.float32).ravel(), white.astype(np.float32).ravel()
+
+
+_SMOOTH, _WHITE = _make_tiles()
+_OFFSET = np.float32(1 << 20)  # keeps texel coordinates positive before the integer cast
+
+
+def _texel(a: np.ndarray, b: np.ndarray, per_unit: float) -> np.ndarray:
+    ia = (a * np.float32(per_unit) + _OFFSET).astype(np.int32) & (_TILE - 1)
+    ib = (b * np.float32(per_unit) + _OFFSET).astype(np.int32) & (_TILE - 1)
+    return ib * _TILE + ia
+
+
+def smooth_noise(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Smooth value noise in [0, 1] at float32 coordinates (feature size about 1 unit, period 32)."""
+    return np.take(_SMOOTH, _texel(a, b, _TEXELS_PER_UNIT))
+
+
+def cell_noise(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """One uniform random value in [0, 1) per integer lattice cell (period 256 cells)."""
+    return np.take(_WHITE, _texel(a, b, 1.0))
 
 
 def albedo(mt: MaterialTable, mat: np.ndarray, pa: np.ndarray, pb: np.ndarray, pz: np.ndarray) -> np.ndarray:
     """Per-pixel linear albedo from procedural textures.
 
+    Every pixel gets a low-frequency brightness variation (``plain`` materials: their strength;
+    patterned ones: a faint 5 %); patterned kinds then blend towards their secondary colour.
+
     Args:
         mt: the packed materials.
-        mat: (N,) material index per pixel (sentinel = no hit).
+        mat: (N,) material index per pixel (the sentinel row, index -1, means no hit).
         pa, pb: (N,) float32 in-plane texture coordinates (m) (triplanar: the two world axes most
             perpendicular to the surface normal).
-        pz: (N,) float32 world z of the hit (m), for vertical patterns.
+        pz: (N,) float32 world z of the hit (m), for vertical gradients.
 
     Returns:
         (N, 3) float32 linear albedo.
     """
-    kind = mt.kind[mat]
-    out = mt.base[mat].copy()
-    for k in np.unique(kind):
+    kind = np.take(mt.kind, mat)
+    inv = np.take(mt.inv_scale, mat)
+    a = pa * inv
+    a += np.take(mt.seed, mat)
+    b = pb * inv
+    f = smooth_noise(a * np.float32(2.0), b * np.float32(2.0))
+    f -= np.float32(0.5)
+    f *= np.take(mt.noise_amp, mat)
+    f += np.float32(1.0)
+    t = None
+    present = np.flatnonzero(np.bincount(kind, minlength=len(TEXTURE_KINDS)))
+    for k in present:
         name = TEXTURE_KINDS[int(k)]
-        if name in ("emissive",):
+        if name in ("plain", "emissive"):
             continue
         sel = np.flatnonzero(kind == k)
-        m = mat[sel]
-        s = mt.scale[m]
-        st = mt.strength[m]
-        a = pa[sel] / s + mt.seed[m]
-        b = pb[sel] / s
-        if name == "plain":
-            t = value_noise(a * 4.0, b * 4.0) - 0.5
-            out[sel] *= (1.0 + st * t)[:, None]
-            continue
         if name == "screen":
-            t = np.clip((pz[sel] - 0.5) * 0.5, 0, 1)
-            out[sel] *= (1.0 + 0.6 * t)[:, None]
+            f[sel] = np.float32(1.0) + np.float32(0.6) * np.clip((pz[sel] - np.float32(0.5)) * np.float32(0.5), 0, 1)
             continue
-        base, sec = out[sel], mt.second[m]
+        sa, sb = a[sel], b[sel]
         if name == "planks":
-            row = np.floor(b)
-            plank = _hash2(row.astype(np.int64), np.floor(a * 0.25 + row * 0.37).astype(np.int64))
-            grain = 0.5 + 0.5 * np.sin(a * 9.0 + 3.0 * value_noise(a * 0.7, b * 3.0))
-            t = np.clip(0.55 * plank + 0.35 * grain, 0, 1)
-            edge = (b - row) < 0.04
-            t = np.where(edge, 1.0, t)
+            row = np.floor(sb)
+            plank = cell_noise(sa * np.float32(0.25) + row * np.float32(0.37), row)
+            grain = smooth_noise(sa * np.float32(6.0), sb * np.float32(0.7))
+            v = np.where(sb - row < np.float32(0.04), np.float32(1.0), np.float32(0.55) * plank + np.float32(0.35) * grain)
         elif name == "tiles":
-            fa, fb = a - np.floor(a), b - np.floor(b)
-            grout = (fa < 0.05) | (fb < 0.05)
-            t = np.where(grout, 1.0, 0.25 * _hash2(np.floor(a).astype(np.int64), np.floor(b).astype(np.int64)))
+            fa, fb = sa - np.floor(sa), sb - np.floor(sb)
+            v = np.where((fa < 0.05) | (fb < 0.05), np.float32(1.0), np.float32(0.25) * cell_noise(sa, sb))
         elif name == "checker":
-            par = (np.floor(a).astype(np.int64) + np.floor(b).astype(np.int64)) & 1
-            t = par.astype(np.float32) * 0.9 + 0.1 * value_noise(a * 3.0, b * 3.0)
+            par = ((sa + _OFFSET).astype(np.int32) + (sb + _OFFSET).astype(np.int32)) & 1
+            v = par.astype(np.float32) * np.float32(0.9) + np.float32(0.1) * smooth_noise(sa * 3.0, sb * 3.0)
         elif name == "fabric":
-            w = (0.5 + 0.5 * np.sin(a * 40.0)) * (0.5 + 0.5 * np.sin(b * 40.0))
-            t = 0.6 * w + 0.4 * value_noise(a * 6.0, b * 6.0)
+            v = np.float32(0.5) * cell_noise(sa * np.float32(12.0), sb * np.float32(12.0)) + np.float32(0.5) * smooth_noise(sa * 4.0, sb * 4.0)
         elif name == "stripes":
-            t = (np.sin(a * 2 * np.pi) > 0.2).astype(np.float32)
+            v = ((sa - np.floor(sa)) > np.float32(0.6)).astype(np.float32)
         elif name == "marble":
-            n = value_noise(a * 2.0, b * 2.0) + 0.5 * value_noise(a * 5.0, b * 5.0)
-            t = np.abs(np.sin((a + b) * 2.0 + 4.0 * n))
+            n = smooth_noise(sa * 2.0, sb * 2.0) + np.float32(0.5) * smooth_noise(sa * 5.0, sb * 5.0)
+            v = np.abs(np.sin((sa + sb) * np.float32(2.0) + np.float32(4.0) * n))
         else:  # pragma: no cover - kinds are validated
             continue
-        t = (t * st).astype(np.float32)[:, None]
-        out[sel] = base * (1.0 - t) + sec * t
+        if t is None:
+            t = np.zeros(len(mat), np.float32)
+        t[sel] = v * np.take(mt.strength, np.take(mat, sel))
+    out = np.take(mt.base, mat, axis=0)
+    if t is None:
+        out *= f[:, None]
+        return out
+    out *= (f * (np.float32(1.0) - t))[:, None]
+    out += np.take(mt.second, mat, axis=0) * t[:, None]
     return out

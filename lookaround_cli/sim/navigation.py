@@ -130,9 +130,11 @@ def _subdivide_in_band(tri: np.ndarray, lo: float, hi: float, max_edge: float) -
     return np.concatenate(out) if out else np.zeros((0, 3, 3))
 
 
-def surface_points_in_band(vertices: np.ndarray, triangles: np.ndarray, lo: float, hi: float,
-                           spacing: float, chunk: int = 200_000) -> np.ndarray:
-    """Points on the mesh surface with lo <= z <= hi, no two neighbours farther apart than ``spacing``.
+def iter_surface_points_in_band(vertices: np.ndarray, triangles: np.ndarray, lo: float, hi: float,
+                                spacing: float, chunk: int = 100_000):
+    """Yield (N_i, 3) float32 chunks of points on the mesh surface with lo <= z <= hi.
+
+    Every triangle part inside the band is covered by samples no farther apart than ``spacing``.
 
     Args:
         vertices: (V, 3) positions (m).
@@ -140,22 +142,23 @@ def surface_points_in_band(vertices: np.ndarray, triangles: np.ndarray, lo: floa
         lo, hi: z band (m).
         spacing: maximum gap between samples (m).
         chunk: triangles processed at a time (bounds memory).
-
-    Returns:
-        (N, 3) float32 points.
     """
     V = np.asarray(vertices, np.float64)
     F = np.asarray(triangles, np.int64)
     k = 8
     i, j = np.meshgrid(np.arange(k + 1), np.arange(k + 1), indexing="ij")
     m = (i + j) <= k
-    bary = np.stack([i[m], j[m], k - i[m] - j[m]], 1).astype(np.float64) / k  # (P, 3)
-    pts = []
+    bary = (np.stack([i[m], j[m], k - i[m] - j[m]], 1).astype(np.float32) / k)[None]  # (1, P, 3)
     for s in range(0, len(F), chunk):
-        tri = _subdivide_in_band(V[F[s:s + chunk]], lo, hi, k * spacing)
+        tri = _subdivide_in_band(V[F[s:s + chunk]], lo, hi, k * spacing).astype(np.float32)
         for t in range(0, len(tri), 20_000):
-            p = np.einsum("pk,mkd->mpd", bary, tri[t:t + 20_000]).reshape(-1, 3)
-            pts.append(p[(p[:, 2] >= lo) & (p[:, 2] <= hi)].astype(np.float32))
+            p = np.matmul(bary, tri[t:t + 20_000]).reshape(-1, 3)
+            yield p[(p[:, 2] >= lo) & (p[:, 2] <= hi)]
+
+
+def surface_points_in_band(vertices: np.ndarray, triangles: np.ndarray, lo: float, hi: float, spacing: float) -> np.ndarray:
+    """All points of :func:`iter_surface_points_in_band` as one (N, 3) float32 array."""
+    pts = list(iter_surface_points_in_band(vertices, triangles, lo, hi, spacing))
     return np.concatenate(pts) if pts else np.zeros((0, 3), np.float32)
 
 
@@ -209,11 +212,14 @@ def compute_nav_grid(vertices: np.ndarray, triangles: np.ndarray, floor_z: float
     if not floor.any():
         raise InputError(f"the mesh has no horizontal floor near z = {floor_z} m; pass the right floor height")
     # Obstacles: surface samples inside the body band.
-    pts = surface_points_in_band(V, F, floor_z + step_m, floor_z + height_m, cell_m / 2.0)
-    occ = np.zeros((h, w), bool)
-    if len(pts):
-        piy, pix = grid.world_to_cell(pts[:, :2])
+    occ = np.zeros(h * w, bool)
+    ox, oy = np.float32(grid.origin[0]), np.float32(grid.origin[1])
+    inv = np.float32(1.0 / cell_m)
+    for pts in iter_surface_points_in_band(V, F, floor_z + step_m, floor_z + height_m, 0.7 * cell_m):
+        pix = ((pts[:, 0] - ox) * inv).astype(np.int64)
+        piy = ((pts[:, 1] - oy) * inv).astype(np.int64)
         ok = (piy >= 0) & (piy < h) & (pix >= 0) & (pix < w)
-        occ[piy[ok], pix[ok]] = True
+        occ[piy[ok] * w + pix[ok]] = True
+    occ = occ.reshape(h, w)
     grid.traversable = floor.reshape(h, w) & ~occ
     return grid

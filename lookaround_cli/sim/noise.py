@@ -91,12 +91,52 @@ def depth_edges(depth: np.ndarray, rel_threshold: float) -> np.ndarray:
     return e & (d > 0)
 
 
-def apply_depth_noise(depth: np.ndarray, rng: np.random.Generator, cfg: DepthNoiseConfig) -> np.ndarray:
+class NoisePool:
+    """Pre-drawn standard-normal and uniform samples, served at random offsets.
+
+    Drawing fresh Gaussian noise for every pixel of every frame costs more than rendering; a pool
+    a few frames long, read from a random offset each time, is statistically the same for
+    per-pixel sensor noise and much cheaper.
+
+    Args:
+        rng: random generator (also picks the offsets).
+        size: pool length (samples).
+    """
+
+    def __init__(self, rng: np.random.Generator, size: int = 1 << 20) -> None:
+        self.rng = rng
+        self.normal = rng.standard_normal(size, dtype=np.float32)
+        self.uniform = rng.random(size, dtype=np.float32)
+
+    def _take(self, pool: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+        n = int(np.prod(shape))
+        if n > len(pool) // 2:
+            return (self.rng.standard_normal(shape, dtype=np.float32) if pool is self.normal
+                    else self.rng.random(shape, dtype=np.float32))
+        o = int(self.rng.integers(len(pool) - n))
+        return pool[o:o + n].reshape(shape)
+
+    def standard_normal(self, shape: tuple[int, ...]) -> np.ndarray:
+        return self._take(self.normal, shape)
+
+    def random(self, shape: tuple[int, ...]) -> np.ndarray:
+        return self._take(self.uniform, shape)
+
+
+def _normal(rng, shape):
+    return rng.standard_normal(shape) if isinstance(rng, NoisePool) else rng.standard_normal(shape, dtype=np.float32)
+
+
+def _uniform(rng, shape):
+    return rng.random(shape) if isinstance(rng, NoisePool) else rng.random(shape, dtype=np.float32)
+
+
+def apply_depth_noise(depth: np.ndarray, rng: "np.random.Generator | NoisePool", cfg: DepthNoiseConfig) -> np.ndarray:
     """Noisy copy of a clean depth image.
 
     Args:
         depth: (H, W) float32 clean depth (m), 0 = no hit.
-        rng: random generator.
+        rng: random generator or a :class:`NoisePool`.
         cfg: noise parameters.
 
     Returns:
@@ -108,11 +148,11 @@ def apply_depth_noise(depth: np.ndarray, rng: np.random.Generator, cfg: DepthNoi
     if not cfg.enabled:
         return np.where(valid, out, 0).astype(np.float32)
     sigma = np.float32(cfg.sigma_base_m) + np.float32(cfg.sigma_quadratic) * d * d
-    out += sigma * rng.standard_normal(d.shape, dtype=np.float32)
-    u = rng.random(d.shape, dtype=np.float32)
+    out += sigma * _normal(rng, d.shape)
+    u = _uniform(rng, d.shape)
     drop = u < cfg.random_dropout
     if cfg.edge_dropout > 0:
-        drop |= depth_edges(d, cfg.edge_threshold_rel) & (rng.random(d.shape, dtype=np.float32) < cfg.edge_dropout)
+        drop |= depth_edges(d, cfg.edge_threshold_rel) & (_uniform(rng, d.shape) < cfg.edge_dropout)
     if cfg.max_range_m > cfg.far_dropout_start_m:
         p_far = np.clip((d - cfg.far_dropout_start_m) / (cfg.max_range_m - cfg.far_dropout_start_m), 0, 1)
         drop |= u > 1.0 - p_far * (1.0 - cfg.random_dropout)
@@ -121,12 +161,12 @@ def apply_depth_noise(depth: np.ndarray, rng: np.random.Generator, cfg: DepthNoi
     return out
 
 
-def apply_color_noise(rgb: np.ndarray, rng: np.random.Generator, cfg: ColorNoiseConfig) -> np.ndarray:
+def apply_color_noise(rgb: np.ndarray, rng: "np.random.Generator | NoisePool", cfg: ColorNoiseConfig) -> np.ndarray:
     """Noisy copy of a clean colour image.
 
     Args:
         rgb: (H, W, 3) uint8 RGB.
-        rng: random generator.
+        rng: random generator or a :class:`NoisePool`.
         cfg: noise parameters.
 
     Returns:
@@ -136,7 +176,8 @@ def apply_color_noise(rgb: np.ndarray, rng: np.random.Generator, cfg: ColorNoise
         return rgb
     x = rgb.astype(np.float32) * np.float32(1.0 / 255.0)
     h, w = x.shape[:2]
-    gain = np.asarray(cfg.white_balance, np.float32) * np.float32(1.0 + cfg.exposure_jitter * rng.standard_normal())
+    jitter = float(rng.rng.standard_normal()) if isinstance(rng, NoisePool) else float(rng.standard_normal())
+    gain = np.asarray(cfg.white_balance, np.float32) * np.float32(1.0 + cfg.exposure_jitter * jitter)
     x *= gain
     if cfg.saturation != 1.0:
         grey = x.mean(axis=2, keepdims=True)
@@ -147,7 +188,7 @@ def apply_color_noise(rgb: np.ndarray, rng: np.random.Generator, cfg: ColorNoise
         x *= (1.0 - cfg.vignette * np.clip(r2 / 2.0, 0, 1)).astype(np.float32)[:, :, None]
     if cfg.blur_sigma_px > 0:
         x = cv2.GaussianBlur(x, (0, 0), cfg.blur_sigma_px)
-    n = rng.standard_normal(x.shape, dtype=np.float32)
+    n = _normal(rng, x.shape)
     x += n * (np.float32(cfg.read_std) + np.float32(cfg.shot_std) * np.sqrt(np.clip(x, 0, 1)))
     out = np.clip(x * 255.0 + 0.5, 0, 255).astype(np.uint8)
     if cfg.jpeg_quality is not None:

@@ -6,9 +6,9 @@ One ray per pixel through the pixel centre, OpenCV convention: pixel ``(u, v)`` 
 the camera-frame direction has z = 1, the hit distance in units of the direction vector *is* the
 z-depth in metres.
 
-Shading: Lambert from the room's ceiling lamp (optionally shadowed) plus a directional "window"
-light and a hemispherical ambient term, on procedural triplanar textures, in linear light, tone
-mapped to sRGB with a lookup table.
+Shading: Lambert from the ceiling lamp of the room a triangle faces (optionally shadowed) plus a
+directional "window" light and a hemispherical ambient term, on procedural triplanar textures, in
+linear light, tone mapped to sRGB with a lookup table.
 """
 
 from __future__ import annotations
@@ -30,7 +30,7 @@ class RenderConfig:
         shading: compute the colour image (off: depth and labels only).
         shadows: shadow rays towards the lamps; None uses the scene's lighting setting.
         threads: ray-casting threads, 0 = all cores.
-        light_grid_cell_m: cell of the lookup grid that assigns each surface point to a lamp (m).
+        light_grid_cell_m: cell of the lookup grid that assigns each triangle to a lamp (m).
     """
 
     shading: bool = True
@@ -48,7 +48,7 @@ class RenderOutput:
         rgb: (H, W, 3) uint8 RGB, or None when shading was off.
         instance: (H, W) int32 instance id (0 = nothing or unlabelled).
         class_id: (H, W) uint8 task class id (0 = background).
-        triangle: (H, W) int64 hit triangle index (-1 = none).
+        triangle: (H, W) int32 hit triangle index (-1 = none).
     """
 
     depth: np.ndarray
@@ -90,12 +90,30 @@ class Renderer:
         m = len(scene.triangles)
         self._sentinel = m
         # Per-triangle lookups with a trailing "no hit" row.
-        self.tri_instance = np.concatenate([scene.tri_instance.astype(np.int32), [0]])
+        self.tri_instance = np.concatenate([scene.tri_instance.astype(np.int32), np.zeros(1, np.int32)])
         cls = scene.instance_class_lut()
         inst_clip = np.clip(scene.tri_instance, 0, len(cls) - 1)
         self.tri_class = np.concatenate([cls[inst_clip], [0]]).astype(np.uint8)
         self.materials = MaterialTable(scene.materials)
-        self.tri_material = np.concatenate([scene.tri_material.astype(np.int32), [len(scene.materials)]])
+        self.tri_material = np.concatenate([scene.tri_material.astype(np.int32), np.array([len(scene.materials)], np.int32)])
+        # Dominant normal axis per triangle, for triplanar texture coordinates.
+        if m:
+            tv = scene.vertices[scene.triangles].astype(np.float64)
+            fn = np.abs(np.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0]))
+            axis = np.argmax(fn, axis=1).astype(np.int8)
+        else:
+            axis = np.zeros(0, np.int8)
+        self.tri_axis = np.concatenate([axis, [2]]).astype(np.int8)
+        lit = scene.lighting
+        sun = -np.asarray(lit.sun_direction, np.float32)
+        self._sun_dir = (sun / (np.linalg.norm(sun) + 1e-9)).astype(np.float32)
+        # Rows: ambient, lamp and sun colours, pre-multiplied by their levels and by exposure and
+        # the tone-mapping table size, so shading ends in one matrix product.
+        gain = lit.exposure * 4095.0
+        self._light_colors = (np.stack([np.full(3, lit.ambient), np.asarray(lit.lamp_color, float) * lit.lamp_intensity,
+                                        np.asarray(lit.sun_color, float) * lit.sun_intensity]) * gain).astype(np.float32)
+        self._emissive_irr = np.float32(gain)
+        self._inv_f2 = np.float32(1.0 / lit.lamp_falloff_m ** 2)
         self._lut = linear_to_srgb_lut(4096)
         self._ray_cache: dict[Intrinsics, np.ndarray] = {}
         self._build_light_grid()
@@ -124,6 +142,21 @@ class Renderer:
                 x0, y0, x1, y1 = li.region
                 grid[(cx >= x0) & (cx < x1) & (cy >= y0) & (cy < y1)] = k
         self._light_grid = grid
+        # Lamp per triangle: the region/nearest lamp of a point just off the triangle's centroid on
+        # its front side (outward normal), so wall faces take the lamp of the room they face.
+        sc_ = self.scene
+        if len(sc_.triangles):
+            tv = sc_.vertices[sc_.triangles].astype(np.float64)
+            cen = tv.mean(1)
+            nrm = np.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0])
+            nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
+            q = cen[:, :2] + 0.06 * nrm[:, :2]
+            gi = np.clip(((q[:, 1] - self._lg_origin[1]) / cell).astype(np.int64), 0, h - 1)
+            gj = np.clip(((q[:, 0] - self._lg_origin[0]) / cell).astype(np.int64), 0, w - 1)
+            tri_light = grid[gi, gj]
+        else:
+            tri_light = np.zeros(0, np.int64)
+        self.tri_light_pos = np.concatenate([self.light_pos[tri_light], np.zeros((1, 3), np.float32)]).astype(np.float32)
         self._lg_cell = cell
 
     # ------------------------------------------------------------------ rays
@@ -153,9 +186,7 @@ class Renderer:
         rays[:, :3] = origins
         rays[:, 3:] = d
         out = self.rc.cast_rays(self._o3d.core.Tensor.from_numpy(rays), nthreads=self.config.threads)
-        prim = out["primitive_ids"].numpy().astype(np.int64)
-        prim[prim >= self._sentinel] = -1
-        return out["t_hit"].numpy(), prim, out["primitive_normals"].numpy()
+        return out["t_hit"].numpy(), out["primitive_ids"].numpy().view(np.int32).astype(np.int64), out["primitive_normals"].numpy()
 
     def render(self, T_world_cam: np.ndarray, intr: Intrinsics, shading: bool | None = None,
                shadows: bool | None = None) -> RenderOutput:
@@ -170,77 +201,73 @@ class Renderer:
         Returns:
             The depth, colour and label images.
         """
-        o3d = self._o3d
         T = np.asarray(T_world_cam, np.float64)
         R = T[:3, :3].astype(np.float32)
         origin = T[:3, 3].astype(np.float32)
         dcam = self.rays_for(intr)
         n = len(dcam)
+        dirs = dcam @ R.T
         rays = np.empty((n, 6), np.float32)
         rays[:, :3] = origin
-        np.matmul(dcam, R.T, out=rays[:, 3:])
-        out = self.rc.cast_rays(o3d.core.Tensor.from_numpy(rays), nthreads=self.config.threads)
+        rays[:, 3:] = dirs
+        out = self.rc.cast_rays(self._o3d.core.Tensor.from_numpy(rays), nthreads=self.config.threads)
         t = out["t_hit"].numpy()
-        prim = np.minimum(out["primitive_ids"].numpy(), np.uint32(self._sentinel))
-        hit = prim != self._sentinel
-        depth = np.where(hit, t, np.float32(0)).astype(np.float32)
+        # INVALID_ID (0xFFFFFFFF) viewed as int32 is -1: it indexes the trailing "no hit" row of
+        # every per-triangle table, so misses need no masking.
+        tri = out["primitive_ids"].numpy().view(np.int32)
+        depth = np.where(np.isfinite(t), t, np.float32(0))
         h, w = intr.height, intr.width
-        inst = self.tri_instance[prim]
-        cls = self.tri_class[prim]
-        tri = prim.astype(np.int64)
-        tri[~hit] = -1
+        inst = np.take(self.tri_instance, tri)
+        cls = np.take(self.tri_class, tri)
         rgb = None
         if shading if shading is not None else self.config.shading:
-            rgb = self._shade(origin, rays[:, 3:], depth, prim, hit, out["primitive_normals"].numpy(),
+            rgb = self._shade(origin, dirs, depth, tri, out["primitive_normals"].numpy(),
                               self.config.shadows if shadows is None else shadows).reshape(h, w, 3)
         return RenderOutput(depth.reshape(h, w), rgb, inst.reshape(h, w), cls.reshape(h, w), tri.reshape(h, w))
 
     # ------------------------------------------------------------------ shading
-    def _shade(self, origin: np.ndarray, d: np.ndarray, t: np.ndarray, prim: np.ndarray, hit: np.ndarray,
-               normals: np.ndarray, shadows: bool | None) -> np.ndarray:
+    def _shade(self, origin: np.ndarray, d: np.ndarray, t: np.ndarray, tri: np.ndarray,
+               nrm: np.ndarray, shadows: bool | None) -> np.ndarray:
+        """(N, 3) uint8 colours of all pixels (misses are black: the sentinel material is black)."""
         lit = self.scene.lighting
         if shadows is None:
             shadows = lit.shadows
-        rgb = np.zeros((len(t), 3), np.uint8)
-        idx = np.flatnonzero(hit)
-        if not len(idx):
-            return rgb
-        dd = d[idx]
-        p = origin + dd * t[idx, None]
-        nrm = normals[idx]
-        flip = np.einsum("ij,ij->i", nrm, dd) > 0
-        nrm[flip] *= -1.0
-        mat = self.tri_material[prim[idx]]
-        an = np.abs(nrm)
-        ax0 = (an[:, 0] >= an[:, 1]) & (an[:, 0] >= an[:, 2])
-        ax2 = (an[:, 2] > an[:, 0]) & (an[:, 2] >= an[:, 1])
-        pa = np.where(ax0, p[:, 1], p[:, 0])
-        pb = np.where(ax2, p[:, 1], p[:, 2])
+        p = d * t[:, None]
+        p += origin
+        # Geometric normals come in either winding: sgn makes every cosine camera-facing.
+        sgn = np.where(np.einsum("ij,ij->i", nrm, d) > 0, np.float32(-1), np.float32(1))
+        mat = np.take(self.tri_material, tri)
+        axis = np.take(self.tri_axis, tri)
+        pa = np.where(axis == 0, p[:, 1], p[:, 0])
+        pb = np.where(axis == 2, p[:, 1], p[:, 2])
         alb = albedo(self.materials, mat, pa, pb, p[:, 2])
-        # Lamp of the room each point lies in (looked up slightly off the surface, on the camera side).
-        q = p[:, :2] + 0.06 * nrm[:, :2]
-        gi = np.clip(((q[:, 1] - self._lg_origin[1]) / self._lg_cell).astype(np.int64), 0, self._light_grid.shape[0] - 1)
-        gj = np.clip(((q[:, 0] - self._lg_origin[0]) / self._lg_cell).astype(np.int64), 0, self._light_grid.shape[1] - 1)
-        L = self.light_pos[self._light_grid[gi, gj]] - p
-        dist2 = np.einsum("ij,ij->i", L, L) + np.float32(1e-6)
-        ndl = np.einsum("ij,ij->i", nrm, L) / np.sqrt(dist2)
-        lamp = np.maximum(ndl, 0) * np.float32(lit.lamp_intensity) / (1.0 + dist2 / np.float32(lit.lamp_falloff_m ** 2))
+        # Each triangle takes its light from the lamp of the room it faces (precomputed).
+        L = np.take(self.tri_light_pos, tri, axis=0)
+        L -= p
+        dist2 = np.einsum("ij,ij->i", L, L)
+        dist2 += np.float32(1e-6)
+        S = np.empty((len(t), 3), np.float32)
+        # Lambert with a smooth fall-off: I * cos / (1 + d^2 / f^2).
+        lamp = np.einsum("ij,ij->i", nrm, L)
+        lamp *= sgn
+        np.maximum(lamp, 0, out=lamp)
+        lamp /= np.sqrt(dist2) * (np.float32(1.0) + dist2 * self._inv_f2)
         if shadows:
-            srays = np.empty((len(idx), 6), np.float32)
-            srays[:, :3] = p + nrm * np.float32(2e-3)
+            srays = np.empty((len(t), 6), np.float32)
+            srays[:, :3] = p + nrm * (sgn * np.float32(2e-3))[:, None]
             srays[:, 3:] = L
             occ = self.rc.test_occlusions(self._o3d.core.Tensor.from_numpy(srays), tnear=0.0, tfar=0.995,
                                           nthreads=self.config.threads).numpy()
-            lamp = np.where(occ, np.float32(0), lamp)
-        sun_dir = -np.asarray(lit.sun_direction, np.float32)
-        sun_dir /= np.linalg.norm(sun_dir) + 1e-9
-        sun = np.maximum(nrm @ sun_dir, 0) * np.float32(lit.sun_intensity)
-        amb = np.float32(lit.ambient) * (np.float32(0.85) + np.float32(0.15) * nrm[:, 2])
-        irr = (amb[:, None] + lamp[:, None] * np.asarray(lit.lamp_color, np.float32)
-               + sun[:, None] * np.asarray(lit.sun_color, np.float32))
-        emis = self.materials.emissive[mat]
-        irr[emis] = 1.0
-        col = alb * irr * np.float32(lit.exposure * 4095.0)
-        np.clip(col, 0, 4095, out=col)
-        rgb[idx] = self._lut[col.astype(np.int32)]
-        return rgb
+            lamp[occ] = 0
+        S[:, 1] = lamp
+        sun = nrm @ self._sun_dir
+        sun *= sgn
+        S[:, 2] = np.maximum(sun, 0)
+        S[:, 0] = np.float32(0.85) + np.float32(0.15) * sgn * nrm[:, 2]
+        irr = S @ self._light_colors
+        emis = np.take(self.materials.emissive, mat)
+        if emis.any():
+            irr[emis] = self._emissive_irr
+        alb *= irr
+        np.clip(alb, 0, 4095, out=alb)
+        return np.take(self._lut, alb.astype(np.int16))

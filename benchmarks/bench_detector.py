@@ -1,0 +1,209 @@
+"""Detector benchmarks (not run in CI).
+
+1. Fine-tuning step throughput (images/s of forward + backward + SGD step) with the
+   Disagreement Reconciliation terms (soft targets + triplet) and without them (plain Mask R-CNN
+   losses), on the same micro-batches, interleaved to cancel drift in machine load.
+2. ``detect`` throughput (frames/s) with fp32 / bf16 autocast, with and without channels_last,
+   and whether bf16 gives the same detections (agreement with fp32 and mAP@50 against ground truth).
+
+Usage::
+
+    python benchmarks/bench_detector.py --data DATASET [--weights CKPT] [--archs compact,r50]
+
+``DATASET`` needs ground truth with ``instance_id`` (e.g. ``lookaround sim testset``); soft targets
+are synthesised from it (0.7 on the true class). Results go to ``benchmarks/results/bench_detector.{json,md}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from lookaround_cli.detection.checkpoint import build_from_weights, load_weights  # noqa: E402
+from lookaround_cli.detection.class_map import ClassMap  # noqa: E402
+from lookaround_cli.detection.config import InferenceConfig, LossConfig, default_config  # noqa: E402
+from lookaround_cli.detection.inference import Detector, DetectorInfo, cpu_has_native_bf16  # noqa: E402
+from lookaround_cli.detection.models import build_detector  # noqa: E402
+from lookaround_cli.detection.sampler import InstanceGroupBatchSampler  # noqa: E402
+from lookaround_cli.detection.train_data import LabelledFrames, LabelSource, collate  # noqa: E402
+from lookaround_cli.evaluation.coco_eval import evaluate_boxes  # noqa: E402
+from lookaround_cli.evaluation.predictions import frame_image_ids, frames_to_results  # noqa: E402
+from lookaround_cli.io.dataset import Dataset  # noqa: E402
+
+
+def soft_labels(ds: Dataset, out: Path) -> Path:
+    """The dataset's ground truth with synthetic soft targets (0.7 true class, 0.1 background, rest spread)."""
+    gt = json.loads(ds.annotation_path().read_text())
+    k = len(gt["categories"])
+    for a in gt["annotations"]:
+        p = np.full(k + 1, 0.2 / max(1, k - 1))
+        p[0] = 0.1
+        p[a["category_id"]] = 0.7
+        a["class_probs"] = (p / p.sum()).tolist()
+        a.setdefault("score", 0.7)
+    out.write_text(json.dumps(gt))
+    return out
+
+
+def make_model(arch: str, weights: str | None, losses: LossConfig):
+    if weights:
+        return build_from_weights(load_weights(weights), losses, overrides={"frozen_bn": True})
+    torch.manual_seed(0)
+    return build_detector(default_config(arch, min_size=240, max_size=320), losses)
+
+
+def bench_finetune(ds: Dataset, arch: str, weights: str | None, steps: int, micro: int, rounds: int) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        labels = soft_labels(ds, Path(tmp) / "soft.json")
+        data = LabelledFrames([LabelSource(ds.root, labels)], default_config(arch).class_names)
+        sampler = InstanceGroupBatchSampler(data.instances(), micro, seed=0)
+        batches = [collate([data[i] for i in b]) for b in list(sampler)[:steps + 1]]
+    full = LossConfig()
+    plain = LossConfig(use_soft=False, use_triplet=False)
+    model = make_model(arch, weights, full).train()
+    state = {k: v.clone() for k, v in model.state_dict().items()}
+    params = [p for p in model.parameters() if p.requires_grad]
+    times: dict[str, list[float]] = {"full": [], "plain": []}
+    anchors = []
+    for r in range(rounds):
+        for name, lc in (("full", full), ("plain", plain)) if r % 2 == 0 else (("plain", plain), ("full", full)):
+            model.load_state_dict(state)
+            model.roi_heads.loss_config = lc
+            opt = torch.optim.SGD(params, lr=1e-4, momentum=0.9, weight_decay=1e-5)
+            for j, (imgs, tg) in enumerate(batches):
+                tg = [{k: v for k, v in t.items() if k != "image_index"} for t in tg]
+                torch.manual_seed(j)
+                t0 = time.perf_counter()
+                losses = model(imgs, tg)
+                sum(losses.values()).backward()
+                opt.step()
+                opt.zero_grad(set_to_none=True)
+                dt = time.perf_counter() - t0
+                if j > 0:  # first batch: warm-up
+                    times[name].append(dt)
+                if name == "full":
+                    anchors.append(model.roi_heads.last_terms.get("triplet_anchors", 0))
+    ips = {k: micro * len(v) / sum(v) for k, v in times.items()}
+    return {"arch": arch, "micro_batch": micro, "steps_per_round": steps, "rounds": rounds,
+            "images_per_s_full": round(ips["full"], 3), "images_per_s_plain": round(ips["plain"], 3),
+            "overhead_pct": round(100 * (ips["plain"] / ips["full"] - 1), 2),
+            "median_step_s_full": round(float(np.median(times["full"])), 4),
+            "median_step_s_plain": round(float(np.median(times["plain"])), 4),
+            "mean_triplet_anchors": round(float(np.mean(anchors)), 1)}
+
+
+def _match(a, b) -> tuple[float, float]:
+    """Fraction of ``a``'s detections (score >= 0.3) with a same-label detection in ``b`` at IoU >= 0.9,
+    and the largest score difference among those."""
+    from torchvision.ops import box_iou
+
+    hit, tot, worst = 0, 0, 0.0
+    for fa, fb in zip(a, b):
+        keep = fa.scores >= 0.3
+        tot += int(keep.sum())
+        if not keep.any() or len(fb) == 0:
+            continue
+        iou = box_iou(torch.from_numpy(fa.boxes[keep]), torch.from_numpy(fb.boxes)).numpy()
+        same = fa.labels[keep][:, None] == fb.labels[None, :]
+        iou = np.where(same, iou, 0)
+        j = iou.argmax(1)
+        ok = iou[np.arange(len(j)), j] >= 0.9
+        hit += int(ok.sum())
+        if ok.any():
+            worst = max(worst, float(np.abs(fa.scores[keep][ok] - fb.scores[j[ok]]).max()))
+    return (hit / tot if tot else 1.0), worst
+
+
+def bench_detect(ds: Dataset, arch: str, weights: str | None, frames: int, batch: int) -> dict:
+    images = [ds.load_rgb(i) for i in range(frames)]
+    gt = json.loads(ds.annotation_path().read_text())
+    ids = frame_image_ids([r.rgb for r in ds.records[:frames]], gt)
+    keep_ids = {i for i in ids if i is not None}
+    gt_sub = {**gt, "images": [im for im in gt["images"] if im["id"] in keep_ids],
+              "annotations": [a for a in gt["annotations"] if a["image_id"] in keep_ids]}
+    rows, outputs = [], {}
+    for precision, cl in (("fp32", False), ("fp32", True), ("bf16", False), ("bf16", True)):
+        if weights:
+            det = Detector.from_weights(weights, config=InferenceConfig(batch_size=batch, precision=precision, channels_last=cl, device="cpu"))
+        else:
+            cfg = default_config(arch, min_size=240, max_size=320)
+            torch.manual_seed(0)
+            det = Detector(build_detector(cfg), DetectorInfo(cfg, ClassMap.from_names(cfg.class_names, cfg.class_names), "", "random"),
+                           InferenceConfig(batch_size=batch, precision=precision, channels_last=cl, device="cpu"))
+        det(images[:batch])  # warm-up
+        t0 = time.perf_counter()
+        out = []
+        for b in range(0, frames, batch):
+            out.extend(det(images[b:b + batch]))
+        dt = time.perf_counter() - t0
+        key = f"{precision}{'+channels_last' if cl else ''}"
+        outputs[key] = out
+        res = evaluate_boxes(gt_sub, frames_to_results(out, ids, det.info.class_map.task_names, gt_sub))
+        rows.append({"config": key, "frames_per_s": round(frames / dt, 3), "map50": round(res.map50, 4),
+                     "detections": int(sum(len(o) for o in out))})
+    base = outputs["fp32"]
+    for r in rows:
+        r["agree_with_fp32"], r["max_score_diff"] = (round(x, 4) for x in _match(base, outputs[r["config"]]))
+    return {"arch": arch, "weights": weights, "frames": frames, "batch": batch, "rows": rows}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--data", required=True, help="dataset with ground truth (instance ids)")
+    ap.add_argument("--weights", default=None, help="compact checkpoint (detect accuracy is meaningful only with trained weights)")
+    ap.add_argument("--archs", default="compact", help="architectures for the fine-tuning benchmark, comma-separated")
+    ap.add_argument("--steps", type=int, default=6)
+    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--micro-batch", type=int, default=4)
+    ap.add_argument("--frames", type=int, default=24)
+    ap.add_argument("--batch", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results"))
+    a = ap.parse_args()
+    torch.set_num_threads(a.threads)
+    ds = Dataset(a.data)
+    res = {"machine": {"python": platform.python_version(), "torch": torch.__version__, "threads": a.threads,
+                       "cpu_native_bf16": cpu_has_native_bf16(), "processor": platform.processor() or platform.machine()},
+           "data": str(a.data), "finetune": [], "detect": None}
+    for arch in a.archs.split(","):
+        w = a.weights if arch in ("compact", "maskrcnn_mobilenet_v3_fpn") else None
+        r = bench_finetune(ds, arch, w, a.steps, a.micro_batch, a.rounds)
+        print(json.dumps(r))
+        res["finetune"].append(r)
+    res["detect"] = bench_detect(ds, "compact", a.weights, a.frames, a.batch)
+    print(json.dumps(res["detect"]))
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench_detector.json").write_text(json.dumps(res, indent=2) + "\n")
+    lines = ["# Detector benchmarks", "", f"Command: `python benchmarks/bench_detector.py --data {a.data}"
+             f"{' --weights ' + a.weights if a.weights else ''} --archs {a.archs}`", "",
+             f"Machine: {res['machine']}", "", "## Fine-tuning step (forward + backward + SGD step)", "",
+             "| arch | micro-batch | images/s, all losses | images/s, plain Mask R-CNN | extra cost | triplet anchors / step |",
+             "|---|---:|---:|---:|---:|---:|"]
+    for r in res["finetune"]:
+        lines.append(f"| {r['arch']} | {r['micro_batch']} | {r['images_per_s_full']} | {r['images_per_s_plain']} | "
+                     f"{r['overhead_pct']} % | {r['mean_triplet_anchors']} |")
+    d = res["detect"]
+    lines += ["", f"## detect ({d['arch']}, {d['frames']} frames of 320x240, batch {d['batch']})", "",
+              "| config | frames/s | mAP@50 vs GT | detections | agreement with fp32 | max score diff |", "|---|---:|---:|---:|---:|---:|"]
+    for r in d["rows"]:
+        lines.append(f"| {r['config']} | {r['frames_per_s']} | {100 * r['map50']:.2f} | {r['detections']} | "
+                     f"{100 * r['agree_with_fp32']:.1f} % | {r['max_score_diff']} |")
+    lines.append("")
+    (out / "bench_detector.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,57 @@
+"""``lookaround label``: argument handling only (the work is in ``lookaround_cli.labeling``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Optional
+
+import typer
+
+from lookaround_cli.cli.app import app
+from lookaround_cli.cli.progress import console
+
+
+@app.command(no_args_is_help=True)
+def label(
+    dataset: Path = typer.Argument(..., help="The dataset folder."),
+    detections: str = typer.Option(..., "--detections", "-d",
+                                   help="Detection cache name under DATASET/detections/, or 'gt' (ground-truth masks) "
+                                        "or 'gt-noisy[:SEED]' (with view-dependent class noise)."),
+    method: str = typer.Option("reconciliation", "--method", "-m", help="reconciliation (ours) | seal | self-training."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output COCO JSON (default DATASET/labels/METHOD.json; "
+                                                               "relative paths are relative to DATASET)."),
+    config: Optional[Path] = typer.Option(None, "--config", help="TOML/JSON with [label] and [map] options (see LabelConfig, MapConfig)."),
+    artefacts: Optional[Path] = typer.Option(None, "--artefacts", help="Folder for PLY/PNG/map files (default DATASET/maps/OUT_STEM)."),
+    no_artefacts: bool = typer.Option(False, "--no-artefacts", help="Write only the labels and their summary."),
+    rerun: bool = typer.Option(False, "--rerun", help="Also write a rerun recording (needs rerun-sdk: pip install 'lookaround[viz]')."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing output."),
+) -> None:
+    """Turn detections into 3D-consistent pseudo-labels (COCO JSON) through the semantic voxel map."""
+    from lookaround_cli.cli.progress import progress_bar
+    from lookaround_cli.io.dataset import Dataset
+    from lookaround_cli.labeling.config import load_label_config
+    from lookaround_cli.labeling.pipeline import run_label
+
+    ds = Dataset(dataset)
+    cfg = load_label_config(config)
+    changes: dict = {"method": method}
+    if no_artefacts:
+        changes["artefacts"] = False
+    cfg = cfg.updated(changes, "--method/--no-artefacts")
+    out_path = out if out is not None else Path("labels") / f"{cfg.method}.json"
+    with progress_bar("label", unit="frames") as update:
+        stage = {"name": None}
+
+        def progress(name: str, done: int, total: int) -> None:
+            stage["name"] = name
+            update(done, total)
+
+        res = run_label(ds, detections, out_path, cfg, overwrite=overwrite, artefacts_dir=artefacts, rerun=rerun,
+                        progress=progress)
+    for t in res.summary.tables():
+        console.print(t)
+    for n in res.summary.notes:
+        console.print(f"[yellow]note:[/] {n}")
+    console.print(f"wrote {res.out} ({res.summary.labels} labels), summary {res.summary_path}")
+    if res.artefacts_dir is not None:
+        console.print(f"artefacts in {res.artefacts_dir}")

@@ -1,0 +1,131 @@
+"""Training metrics: per-step JSONL and CSV, per-epoch JSONL, and a loss-curve PNG."""
+
+from __future__ import annotations
+
+import csv
+import json
+from pathlib import Path
+from typing import Any
+
+from lookaround_cli.io.atomic import write_bytes_atomic
+
+#: Columns of ``metrics.csv`` (every per-term loss, in a fixed order).
+STEP_COLUMNS = (
+    "epoch", "step", "lr", "images", "seconds", "images_per_s", "loss_total",
+    "loss_objectness", "loss_rpn_box_reg", "loss_classifier", "loss_box_reg", "loss_mask", "loss_triplet",
+    "loss_cls_hard", "loss_cls_soft", "triplet_anchors",
+)
+
+
+class MetricsLog:
+    """Appends step and epoch records under ``out_dir`` (``metrics.jsonl``, ``metrics.csv``, ``epochs.jsonl``).
+
+    Args:
+        out_dir: the training output folder.
+        enabled: False on non-zero DDP ranks (nothing is written).
+        resume_epoch: when resuming after ``resume_epoch`` finished epochs, drop the records of later
+            (unfinished) epochs first so the logs never hold an epoch twice.
+    """
+
+    def __init__(self, out_dir: Path, enabled: bool = True, resume_epoch: int | None = None) -> None:
+        self.out = Path(out_dir)
+        self.enabled = enabled
+        self.steps_path = self.out / "metrics.jsonl"
+        self.csv_path = self.out / "metrics.csv"
+        self.epochs_path = self.out / "epochs.jsonl"
+        if not enabled:
+            return
+        self.out.mkdir(parents=True, exist_ok=True)
+        if resume_epoch is None:
+            for p in (self.steps_path, self.csv_path, self.epochs_path):
+                p.unlink(missing_ok=True)
+        else:
+            self._truncate(resume_epoch)
+        if not self.csv_path.exists():
+            with open(self.csv_path, "w", newline="") as f:
+                csv.writer(f).writerow(STEP_COLUMNS)
+
+    def _truncate(self, finished: int) -> None:
+        steps = [r for r in self.read(self.steps_path) if int(r.get("epoch", 0)) < finished]
+        epochs = [r for r in self.read(self.epochs_path) if int(r.get("epoch", 0)) < finished]
+        write_bytes_atomic(self.steps_path, "".join(json.dumps(r) + "\n" for r in steps).encode())
+        write_bytes_atomic(self.epochs_path, "".join(json.dumps(r) + "\n" for r in epochs).encode())
+        lines = [",".join(STEP_COLUMNS)] + [",".join("" if r.get(c) is None else str(r.get(c)) for c in STEP_COLUMNS) for r in steps]
+        write_bytes_atomic(self.csv_path, ("\n".join(lines) + "\n").encode())
+
+    @staticmethod
+    def read(path: Path) -> list[dict[str, Any]]:
+        """The records of a JSONL file (a torn last line is ignored)."""
+        if not Path(path).is_file():
+            return []
+        out = []
+        for line in Path(path).read_text().splitlines():
+            try:
+                out.append(json.loads(line))
+            except json.JSONDecodeError:
+                continue
+        return out
+
+    def step(self, rec: dict[str, Any]) -> None:
+        if not self.enabled:
+            return
+        with open(self.steps_path, "a") as f:
+            f.write(json.dumps(rec) + "\n")
+        with open(self.csv_path, "a", newline="") as f:
+            csv.writer(f).writerow(["" if rec.get(c) is None else rec.get(c) for c in STEP_COLUMNS])
+
+    def epoch(self, rec: dict[str, Any]) -> None:
+        if not self.enabled:
+            return
+        with open(self.epochs_path, "a") as f:
+            f.write(json.dumps(rec) + "\n")
+
+    def plot(self, path: Path | None = None) -> Path | None:
+        """Loss curves (each term, smoothed) against optimiser steps, plus validation mAP@50 if any."""
+        if not self.enabled:
+            return None
+        steps = self.read(self.steps_path)
+        if not steps:
+            return None
+        import io
+
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        import numpy as np
+
+        epochs = self.read(self.epochs_path)
+        has_val = any(e.get("val_map50") is not None for e in epochs)
+        fig, axes = plt.subplots(1, 2 if has_val else 1, figsize=(11 if has_val else 7, 4), squeeze=False)
+        ax = axes[0, 0]
+        x = np.array([r["step"] for r in steps])
+        win = max(1, len(steps) // 50)
+        for key in ("loss_total", "loss_classifier", "loss_box_reg", "loss_mask", "loss_objectness",
+                    "loss_rpn_box_reg", "loss_triplet", "loss_cls_soft"):
+            y = np.array([np.nan if r.get(key) is None else r[key] for r in steps], float)
+            if np.all(np.isnan(y)):
+                continue
+            if win > 1:
+                y = np.convolve(np.nan_to_num(y), np.ones(win) / win, mode="same")
+            ax.plot(x, y, lw=2 if key == "loss_total" else 1, label=key)
+        ax.set_xlabel("optimiser step")
+        ax.set_ylabel("loss")
+        ax.set_yscale("log")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+        ax.set_title("training losses")
+        if has_val:
+            ax2 = axes[0, 1]
+            ev = [(e["epoch"] + 1, e["val_map50"]) for e in epochs if e.get("val_map50") is not None]
+            ax2.plot([a for a, _ in ev], [100 * b for _, b in ev], "o-")
+            ax2.set_xlabel("epoch")
+            ax2.set_ylabel("validation mAP@50 (%)")
+            ax2.grid(alpha=0.3)
+            ax2.set_title("validation")
+        path = Path(path) if path else self.out / "loss_curve.png"
+        buf = io.BytesIO()
+        fig.savefig(buf, format="png", dpi=100, bbox_inches="tight")
+        plt.close(fig)
+        write_bytes_atomic(path, buf.getvalue())
+        return path

@@ -1,0 +1,221 @@
+"""Configuration of the pseudo-labelling step (``lookaround label``).
+
+Every default is the paper's (or DESIGN.md's) value where one exists; the others are our choices
+and say so. The voxel map's own parameters live in :class:`lookaround_cli.mapping.config.MapConfig`
+(nested here as ``map``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from lookaround_cli.classes import DEFAULT_TASK_CLASSES
+from lookaround_cli.errors import InputError
+from lookaround_cli.mapping.config import MapConfig
+
+Method = Literal["reconciliation", "seal", "self-training"]
+METHODS: tuple[str, ...] = ("reconciliation", "seal", "self-training")
+#: Image area the ``min_area`` default refers to (640x480 px).
+REFERENCE_PIXELS = 640 * 480
+
+
+@dataclass(frozen=True)
+class LabelConfig:
+    """Parameters of projection, filtering and output of the pseudo-labels.
+
+    Attributes:
+        method: ``"reconciliation"`` (ours: 3D-consistent labels with soft targets, the
+            instances' consistent probabilities), ``"seal"`` (SEAL's perception module: the same
+            3D-consistent masks, boxes, classes and instance ids, but ``class_probs`` one-hot on
+            the voxel class, i.e. no soft targets) or ``"self-training"`` (the detector's own
+            detections above ``self_training_threshold``, no map; ``class_probs`` one-hot on the
+            detected class and one fresh ``instance_id`` per detection, so neither soft targets
+            nor cross-view positives exist).
+        classes: task class names, label order 1..K (index 0 = background). None (default): the
+            detections' own classes (the paper's six for ``gt`` sources).
+        map: voxel map, instance and top-down map parameters.
+        map_per: ``"episode"`` (default: one map per episode, each episode its own world frame)
+            or ``"dataset"`` (one map over all frames: episodes share a world frame).
+        map_score_threshold: detections with a lower score are not put into the map (our
+            choice 0.0: the paper accumulates every prediction the detector outputs; the
+            detector's own ``box_score_thresh`` applies before the cache).
+        self_training_threshold: score threshold of the self-training baseline (our choice 0.5).
+        depth_tolerance: absolute part (m) of the occlusion test: a pixel keeps the label of the
+            nearest rendered instance voxel only when the frame's depth ``d`` and the voxel
+            centre's depth ``z`` satisfy ``|d - z| <= depth_tolerance + depth_tolerance_rel * z``.
+            ``d`` much smaller: something is in front (occluded); much larger: the ray passed
+            through the voxel's place (a splat overhanging a silhouette). Our choice: 0.10 m,
+            twice the voxel size (a voxel centre lies up to 0.043 m behind the surface it holds).
+        depth_tolerance_rel: relative part (our choice 0.02, depth noise of RGB-D sensors).
+        invalid_depth: pixels without depth (0) are ``"drop"``-ped from the labels (default: no
+            evidence of visibility) or ``"keep"``-ed (e.g. black screens that the sensor misses).
+        splat_scale: each voxel is rendered as a square of side
+            ``splat_scale * f * voxel_size / z`` px (rounded up to an odd size; z-buffered),
+            the projected footprint of the voxel; 1.0 leaves no holes between neighbouring
+            voxels of a surface.
+        near: voxels nearer than this to the camera (m) are not rendered.
+        min_area: pseudo-labels with fewer pixels are dropped; given at 640x480 and scaled with
+            the image area (DESIGN.md: about 100 px at 640x480, so 25 px at 320x240).
+        merge_codetected: merge touching instances that the same detections cover (one object
+            that view-dependent class mistakes split into pieces of different classes; see
+            :mod:`lookaround_cli.labeling.consolidate`). Our addition, on by default for both map
+            methods; False gives the paper's instances exactly (same-class components).
+        merge_rule: class of a merged instance: ``"mean"`` (argmax of its consistent
+            probabilities over object classes, default) or ``"max"`` (the paper's highest-score rule).
+        merge_min_ratio: touching instances merge when the detections covering both are at least
+            this fraction of the detections covering the less-covered one (and at least 2).
+        gt_confidence: probability of the true class of ``--detections gt`` detections (the
+            rest goes to background; 1.0 = one-hot).
+        noise: keyword arguments of :class:`lookaround_cli.mapping.noise.ViewDependentNoise` for
+            ``--detections gt-noisy[:SEED]`` (its defaults where absent; ``seed`` comes from the
+            source name).
+        viz_samples: number of frames (evenly spaced) that get a side-by-side PNG.
+        artefacts: write the PLY, PNG and voxel-map artefacts.
+    """
+
+    method: Method = "reconciliation"
+    classes: tuple[str, ...] | None = None
+    map: MapConfig = field(default_factory=MapConfig)
+    map_per: Literal["episode", "dataset"] = "episode"
+    map_score_threshold: float = 0.0
+    self_training_threshold: float = 0.5
+    depth_tolerance: float = 0.10
+    depth_tolerance_rel: float = 0.02
+    invalid_depth: Literal["drop", "keep"] = "drop"
+    splat_scale: float = 1.0
+    near: float = 0.05
+    min_area: float = 100.0
+    merge_codetected: bool = True
+    merge_rule: Literal["mean", "max"] = "mean"
+    merge_min_ratio: float = 0.5
+    gt_confidence: float = 1.0
+    noise: dict[str, Any] = field(default_factory=dict)
+    viz_samples: int = 6
+    artefacts: bool = True
+
+    def __post_init__(self) -> None:
+        if self.method not in METHODS:
+            raise InputError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        if self.classes is not None and not self.classes:
+            raise InputError("classes: need at least one task class")
+        if self.map_per not in ("episode", "dataset"):
+            raise InputError(f"map_per must be 'episode' or 'dataset', got {self.map_per!r}")
+        if self.invalid_depth not in ("drop", "keep"):
+            raise InputError(f"invalid_depth must be 'drop' or 'keep', got {self.invalid_depth!r}")
+        for name in ("depth_tolerance", "depth_tolerance_rel", "min_area", "near", "map_score_threshold"):
+            if getattr(self, name) < 0:
+                raise InputError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.merge_rule not in ("mean", "max"):
+            raise InputError(f"merge_rule must be 'mean' or 'max', got {self.merge_rule!r}")
+        if not 0 < self.merge_min_ratio <= 1:
+            raise InputError(f"merge_min_ratio must be in (0, 1], got {self.merge_min_ratio}")
+        if not self.splat_scale > 0:
+            raise InputError(f"splat_scale must be > 0, got {self.splat_scale}")
+        if not 0 < self.gt_confidence <= 1:
+            raise InputError(f"gt_confidence must be in (0, 1], got {self.gt_confidence}")
+        if not 0 <= self.self_training_threshold <= 1:
+            raise InputError(f"self_training_threshold must be in [0, 1], got {self.self_training_threshold}")
+        if self.viz_samples < 0:
+            raise InputError(f"viz_samples must be >= 0, got {self.viz_samples}")
+
+    @property
+    def num_classes(self) -> int:
+        """K, the number of task classes (the paper's six while ``classes`` is unresolved)."""
+        return len(self.classes or DEFAULT_TASK_CLASSES)
+
+    @property
+    def uses_map(self) -> bool:
+        """Whether the method builds the voxel map (all but self-training)."""
+        return self.method != "self-training"
+
+    @property
+    def soft_targets(self) -> bool:
+        """Whether ``class_probs`` carry soft targets (reconciliation only)."""
+        return self.method == "reconciliation"
+
+    def min_area_px(self, height: int, width: int) -> float:
+        """The area threshold (px) for an image of ``height`` x ``width``."""
+        return self.min_area * (height * width) / REFERENCE_PIXELS
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-serialisable dict of all fields (``map`` nested)."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        d["map"] = self.map.to_dict()
+        d["classes"] = None if self.classes is None else list(self.classes)
+        d["noise"] = dict(self.noise)
+        return d
+
+    @staticmethod
+    def from_dict(d: dict[str, Any], where: str = "label config") -> "LabelConfig":
+        """Build from a dict (keys with ``-`` or ``_``; ``map`` a nested table).
+
+        Raises:
+            InputError: unknown keys or invalid values, naming ``where``.
+        """
+        return LabelConfig().updated(d, where)
+
+    def updated(self, d: dict[str, Any], where: str = "label config") -> "LabelConfig":
+        """A copy with the values of ``d`` set (``map`` merged into the current map config).
+
+        Raises:
+            InputError: unknown keys or invalid values, naming ``where``.
+        """
+        d = {str(k).replace("-", "_"): v for k, v in d.items()}
+        names = {f.name for f in dataclasses.fields(LabelConfig)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise InputError(f"{where}: unknown option(s) {', '.join(unknown)} (known: {', '.join(sorted(names))})")
+        changes = dict(d)
+        if "map" in changes:
+            m = changes["map"]
+            if isinstance(m, MapConfig):
+                pass
+            elif isinstance(m, dict):
+                merged = self.map.to_dict()
+                merged.update({str(k).replace("-", "_"): v for k, v in m.items()})
+                try:
+                    changes["map"] = MapConfig.from_dict(merged)
+                except (ValueError, TypeError) as e:
+                    raise InputError(f"{where}: [map] {e}") from None
+            else:
+                raise InputError(f"{where}: map must be a table of voxel map options")
+        if changes.get("classes") is not None:
+            changes["classes"] = tuple(str(c) for c in changes["classes"])
+        try:
+            return dataclasses.replace(self, **changes)
+        except TypeError as e:
+            raise InputError(f"{where}: {e}") from None
+
+
+def load_label_config(path: Any, base: LabelConfig | None = None) -> LabelConfig:
+    """Read a TOML or JSON config file into a :class:`LabelConfig`.
+
+    The file may hold ``[label]`` and ``[map]`` tables (or ``label.map``), or the label options at
+    the top level with an optional ``[map]`` table.
+
+    Args:
+        path: the file (None: ``base`` unchanged).
+        base: the config to update (default: the defaults).
+
+    Raises:
+        InputError: unreadable file, unknown keys, invalid values.
+    """
+    from lookaround_cli.config_file import load_config_file
+
+    base = base or LabelConfig()
+    if path is None:
+        return base
+    data = load_config_file(path)
+    values: dict[str, Any] = {}
+    if isinstance(data.get("label"), dict):
+        values.update(data["label"])
+        extra = sorted(k for k in data if k not in ("label", "map"))
+        if extra:
+            raise InputError(f"{path}: unknown top-level table(s) {', '.join(extra)} (expected [label] and [map])")
+    else:
+        values.update(data)
+    if isinstance(data.get("map"), dict):
+        values["map"] = {**values.get("map", {}), **data["map"]}
+    return base.updated(values, str(path))

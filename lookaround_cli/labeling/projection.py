@@ -1,0 +1,527 @@
+"""Projection of the map's 3D instances into a frame, with an occlusion test against its depth.
+
+Per frame, vectorised (no per-voxel or per-pixel Python loop):
+
+1. Culling: instances whose bounding box lies outside the camera's view are skipped; the voxel
+   centres of the others are moved into the camera frame and projected. A voxel is splatted only
+   when it is visible at its own centre pixel: the frame's depth there agrees with the voxel's
+   depth (see 4), or is missing.
+2. Splats: each voxel is a square of side ``s = splat_scale * f * voxel_size / z`` px, its
+   projected footprint, centred on its projected centre (rounded to a pixel); an odd side
+   ``2h + 1 >= s`` with ``h = ceil((s - 1) / 2)`` leaves no hole between neighbouring voxels.
+3. Z-buffer: each voxel writes the key ``round(z / 0.1 mm) * 2**20 + instance`` (exact in float64)
+   at its centre pixel; a min-filter (``cv2.erode``) with a ``(2h+1)``-square kernel gives every
+   pixel the nearest voxel whose splat covers it. Half-widths are rounded up to levels (at most
+   1/8 larger); all levels share one canvas (a cascade of small min-filters, see
+   :func:`_splat_cascade`), and splats of half-width 8 px or more are filtered on a coarser grid.
+4. Occlusion test against the frame's depth ``d``, for each covered pixel:
+
+   - membership: the pixel's back-projected point falls in a voxel of an instance (or within
+     ``membership_dilation`` voxels of one, the instance's own voxels first): that instance is
+     what the pixel sees. This is exact at occlusion boundaries and on surfaces seen at grazing
+     angles, where a splat's single depth cannot stand for the surface it covers;
+   - otherwise depth agreement: the nearest splat's instance is kept when
+     ``|d - z| <= depth_tolerance + depth_tolerance_rel * z`` (z the voxel centre's depth),
+     which fills small holes in the voxel surface. A nearer ``d`` means something hides the
+     instance there (mapped or not); a farther ``d`` means the splat overhangs a silhouette;
+   - pixels without depth keep the nearest splat's instance or nothing (``invalid_depth``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from lookaround_cli.geometry.camera import Intrinsics
+from lookaround_cli.mapping.instances import Instances
+from lookaround_cli.labeling.rle import encode_label_image
+from lookaround_cli.mapping.voxel_map import pack_keys, unpack_keys
+
+#: Depth quantum of the z-buffer keys (m).
+Z_QUANTUM = 1e-4
+#: Instance ids per key (the low 20 bits of the key).
+ID_BITS = 20
+_ID_SCALE = float(2**ID_BITS)
+
+
+def _level_of(h: np.ndarray) -> np.ndarray:
+    """Round half-widths up to a level: exact up to 15, then up to a multiple of
+    ``2**(floor(log2 h) - 3)`` (eight levels per octave, at most 1/8 larger)."""
+    h = np.asarray(h, np.int64)
+    out = h.copy()
+    big = h >= 16
+    if big.any():
+        e = np.floor(np.log2(h[big])).astype(np.int64) - 3
+        q = np.left_shift(1, e)
+        out[big] = -(-h[big] // q) * q
+    return out
+
+
+#: 26-neighbourhood offsets (without the centre), nearest first (faces, edges, corners).
+_NEIGHBOURS = sorted(((a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1) if (a, b, c) != (0, 0, 0)),
+                     key=lambda o: (abs(o[0]) + abs(o[1]) + abs(o[2]), o))
+
+
+class VoxelLookup:
+    """Voxel index -> instance, with the instances' voxels dilated by a few voxels.
+
+    A voxel of an instance maps to that instance; other voxels within ``dilation`` steps (26-
+    neighbourhood) map to the instance that reaches them first (face neighbours before edge
+    before corner neighbours, then the lower instance id). A dense grid over the instances'
+    bounding box answers queries when it has at most ``max_dense_cells`` cells, else a sorted key
+    array (``searchsorted``).
+
+    Args:
+        keys: (V,) int64 voxel keys of the instances' voxels.
+        instance: (V,) int64 instance of each.
+        dilation: steps of dilation (0: exact membership only).
+        max_dense_cells: dense grid limit.
+    """
+
+    def __init__(self, keys: np.ndarray, instance: np.ndarray, dilation: int = 1, max_dense_cells: int = 32 * 2**20) -> None:
+        ijk = unpack_keys(keys)
+        inst = np.asarray(instance, np.int64)
+        layers_ijk, layers_inst = [ijk], [inst]
+        front_ijk, front_inst = ijk, inst
+        for _ in range(max(int(dilation), 0)):
+            nb = np.concatenate([front_ijk + np.asarray(o) for o in _NEIGHBOURS])
+            ni = np.tile(front_inst, len(_NEIGHBOURS))
+            layers_ijk.append(nb)
+            layers_inst.append(ni)
+            front_ijk, front_inst = nb, ni
+        all_ijk = np.concatenate(layers_ijk) if ijk.size else np.zeros((0, 3), np.int64)
+        all_inst = np.concatenate(layers_inst) if ijk.size else np.zeros(0, np.int64)
+        # First claim wins: the instance's own voxels, then the dilation layers in order.
+        k = pack_keys(all_ijk)
+        uk, first = np.unique(k, return_index=True)
+        self.keys = uk
+        self.inst = all_inst[first]
+        self.dense: np.ndarray | None = None
+        self._flat = np.full(1, -1, np.int32)
+        self.lo = np.zeros(3, np.int64)
+        if uk.size:
+            u_ijk = unpack_keys(uk)
+            self.lo = u_ijk.min(axis=0)
+            dims = u_ijk.max(axis=0) - self.lo + 1
+            if float(np.prod(dims.astype(np.float64))) <= max_dense_cells:
+                dtype = np.int16 if self.inst.max() < 2**15 - 1 else np.int32
+                grid = np.full(tuple(int(x) for x in dims), -1, dtype)
+                rel = u_ijk - self.lo
+                grid[rel[:, 0], rel[:, 1], rel[:, 2]] = self.inst
+                self.dense = grid
+                # Flat table with one extra -1 entry that out-of-grid queries point at.
+                self._flat = np.concatenate([grid.reshape(-1), np.array([-1], dtype)])
+
+    def query_image(self, depth: np.ndarray, x0: int, y0: int, intr: Intrinsics, T_world_cam: np.ndarray,
+                    voxel_size: float, mask: np.ndarray | None = None) -> np.ndarray:
+        """Instance of the voxel each pixel of an image window falls in (dense grid only).
+
+        Args:
+            depth: (h, w) float32 depth (m) of the window, <= 0 or NaN where invalid.
+            x0, y0: the window's top-left pixel in the image.
+            intr: the image's intrinsics.
+            T_world_cam: (4, 4) camera-to-world transform.
+            voxel_size: voxel edge (m).
+            mask: (h, w) bool pixels to query (default: those with depth).
+
+        Returns:
+            (h, w) int32 instances, -1 for none, invalid depth or outside ``mask``.
+        """
+        ok = depth > 0 if mask is None else mask.copy()
+        if self.dense is None:
+            v, u = np.nonzero(ok)
+            out = np.full(depth.shape, -1, np.int32)
+            pix = (v + y0) * intr.width + (u + x0)
+            out[v, u] = self.query_pixels(pix, depth[v, u], intr, T_world_cam, voxel_size)
+            return out
+        h, w = depth.shape
+        T = np.asarray(T_world_cam, np.float64)
+        R = T[:3, :3] / voxel_size
+        off = T[:3, 3] / voxel_size - self.lo
+        rx = (np.arange(x0, x0 + w) - intr.cx) / intr.fx
+        ry = (np.arange(y0, y0 + h) - intr.cy) / intr.fy
+        dims = self.dense.shape
+        lin = np.zeros((h, w), np.int32)
+        c = np.empty((h, w), np.float32)
+        tmp = np.empty((h, w), bool)
+        for a in range(3):
+            np.add((R[a, 0] * rx).astype(np.float32)[None, :], (R[a, 1] * ry + R[a, 2]).astype(np.float32)[:, None], out=c)
+            c *= depth
+            c += np.float32(off[a])
+            np.greater_equal(c, 0, out=tmp)
+            ok &= tmp
+            np.less(c, dims[a], out=tmp)
+            ok &= tmp
+            lin *= np.int32(dims[a])
+            lin += c.astype(np.int32)  # truncation == floor where ok
+        lin[~ok] = self._flat.size - 1
+        return self._flat[lin].astype(np.int32, copy=False)
+
+    def query_pixels(self, pixel_index: np.ndarray, depth: np.ndarray, intr: Intrinsics, T_world_cam: np.ndarray,
+                     voxel_size: float) -> np.ndarray:
+        """Instance of the voxel each back-projected pixel falls in.
+
+        Args:
+            pixel_index: (P,) flat pixel indices ``v * W + u``.
+            depth: (P,) float32 depth (m) of those pixels (> 0).
+            intr: intrinsics.
+            T_world_cam: (4, 4) camera-to-world transform.
+            voxel_size: voxel edge (m).
+
+        Returns:
+            (P,) int32 instances, -1 for none.
+        """
+        P = pixel_index.shape[0]
+        if self.keys.size == 0 or P == 0:
+            return np.full(P, -1, np.int32)
+        vv, uu = np.divmod(pixel_index, intr.width)
+        T = np.asarray(T_world_cam, np.float64)
+        R = T[:3, :3] / voxel_size
+        # Coordinates relative to the lookup's origin (in voxels), so float32 keeps ~1e-4 voxel.
+        off = T[:3, 3] / voxel_size - self.lo
+        rx = (np.arange(intr.width) - intr.cx) / intr.fx
+        ry = (np.arange(intr.height) - intr.cy) / intr.fy
+        depth = np.asarray(depth, np.float32)
+        if self.dense is None:
+            ijk = np.empty((P, 3), np.int64)
+            for a in range(3):
+                w = (R[a, 0] * rx).astype(np.float32)[uu]
+                w += (R[a, 1] * ry + R[a, 2]).astype(np.float32)[vv]
+                w *= depth
+                w += np.float32(off[a])
+                ijk[:, a] = np.floor(w).astype(np.int64)
+            return self.query(ijk + self.lo).astype(np.int32)
+        dims = self.dense.shape
+        lin = np.zeros(P, np.int64)
+        ok = np.ones(P, bool)
+        for a in range(3):
+            w = (R[a, 0] * rx).astype(np.float32)[uu]
+            w += (R[a, 1] * ry + R[a, 2]).astype(np.float32)[vv]
+            w *= depth
+            w += np.float32(off[a])
+            ok &= w >= 0
+            ok &= w < dims[a]
+            lin *= dims[a]
+            lin += w.astype(np.int64)  # truncation == floor where ok (w >= 0)
+        out = np.full(P, -1, np.int32)
+        out[ok] = self.dense.reshape(-1)[lin[ok]]
+        return out
+
+    def query(self, ijk: np.ndarray) -> np.ndarray:
+        """(P,) int64 instance of each (P, 3) voxel index, -1 for none."""
+        ijk = np.asarray(ijk, np.int64)
+        out = np.full(ijk.shape[0], -1, np.int64)
+        if self.keys.size == 0 or ijk.shape[0] == 0:
+            return out
+        if self.dense is not None:
+            rel = ijk - self.lo
+            dims = np.asarray(self.dense.shape)
+            ok = np.all((rel >= 0) & (rel < dims), axis=1)
+            r = rel[ok]
+            out[ok] = self.dense[r[:, 0], r[:, 1], r[:, 2]]
+            return out
+        k = pack_keys(ijk)
+        pos = np.minimum(np.searchsorted(self.keys, k), self.keys.size - 1)
+        hit = self.keys[pos] == k
+        out[hit] = self.inst[pos[hit]]
+        return out
+
+
+@dataclass
+class RenderSet:
+    """The instances of one map, prepared for rendering into many frames.
+
+    Attributes:
+        centres: (V, 3) float64 voxel centres (m, world), grouped by instance.
+        instance: (V,) int64 instance (row of the map's :class:`Instances`) of each voxel.
+        offsets: (U+1,) int64 voxel ranges per instance.
+        corners: (U, 8, 3) float64 corners of each instance's bounding box (m, world).
+        voxel_size: voxel edge (m).
+        lookup: voxel -> instance membership (dilated), None to skip the membership test.
+    """
+
+    centres: np.ndarray
+    instance: np.ndarray
+    offsets: np.ndarray
+    corners: np.ndarray
+    voxel_size: float
+    lookup: VoxelLookup | None = None
+
+    @property
+    def num_instances(self) -> int:
+        return int(self.offsets.shape[0] - 1)
+
+    @staticmethod
+    def from_instances(instances: Instances, membership_dilation: int | None = 1) -> "RenderSet":
+        """Prepare the instances of a map.
+
+        Args:
+            instances: the map's instances (rows are the ids rendered).
+            membership_dilation: voxels of dilation of the membership test (None: no test).
+        """
+        if len(instances) >= 2**ID_BITS:
+            raise ValueError(f"at most {2**ID_BITS - 1} instances per map can be rendered, got {len(instances)}")
+        lo, hi = instances.aabb_min, instances.aabb_max
+        sel = np.array([[(i >> a) & 1 for a in range(3)] for i in range(8)], bool)  # (8, 3)
+        corners = np.where(sel[None], hi[:, None, :], lo[:, None, :]) if len(instances) else np.zeros((0, 8, 3))
+        lookup = None
+        if membership_dilation is not None:
+            lookup = VoxelLookup(instances.voxel_keys, instances.voxel_instance(), membership_dilation)
+        return RenderSet(instances.voxel_centres(), instances.voxel_instance(), instances.offsets.copy(),
+                         corners, float(instances.voxel_size), lookup)
+
+
+def _visible_instances(rs: RenderSet, R: np.ndarray, t: np.ndarray, intr: Intrinsics, near: float) -> np.ndarray:
+    """(U,) bool: the instance's box may be in view (conservative)."""
+    if rs.num_instances == 0:
+        return np.zeros(0, bool)
+    pc = (rs.corners - t) @ R  # world -> camera: R^T (p - t)
+    z = pc[..., 2]
+    ahead = z > near
+    keep = ahead.any(axis=1)
+    all_ahead = ahead.all(axis=1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u = pc[..., 0] / z * intr.fx + intr.cx
+        v = pc[..., 1] / z * intr.fy + intr.cy
+    pad = 1.0
+    outside = ((u < -pad).all(axis=1) | (u > intr.width - 1 + pad).all(axis=1)
+               | (v < -pad).all(axis=1) | (v > intr.height - 1 + pad).all(axis=1))
+    # The x/y planes test is only valid when every corner is in front of the camera.
+    keep &= ~(all_ahead & outside)
+    return keep
+
+
+def _centre_visible(u: np.ndarray, v: np.ndarray, z: np.ndarray, depth: np.ndarray, tolerance: float,
+                    tolerance_rel: float) -> np.ndarray:
+    """(V,) bool: the frame's depth at the voxel's centre pixel agrees with the voxel's depth
+    (True for centres outside the image or on pixels without depth)."""
+    H, W = depth.shape
+    ui, vi = u.astype(np.int64), v.astype(np.int64)
+    inimg = (ui >= 0) & (ui < W) & (vi >= 0) & (vi < H)
+    d = np.zeros(u.shape, np.float32)
+    d[inimg] = depth[vi[inimg], ui[inimg]]
+    d = np.nan_to_num(d, nan=0.0)
+    return (d <= 0) | (np.abs(d - z) <= tolerance + tolerance_rel * z)
+
+
+def render_instances(rs: RenderSet, intr: Intrinsics, T_world_cam: np.ndarray, splat_scale: float = 1.0,
+                     near: float = 0.05, depth: np.ndarray | None = None, tolerance: float = 0.10,
+                     tolerance_rel: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+    """Z-buffered render of the instance voxels as square splats.
+
+    Args:
+        rs: the prepared instances.
+        intr: the frame's intrinsics.
+        T_world_cam: (4, 4) camera-to-world transform.
+        splat_scale: splat side in units of the voxel's projected size.
+        near: voxels nearer than this (m) are skipped.
+        depth: optional (H, W) frame depth (m, 0 = invalid). When given, only voxels that are
+            visible at their own centre pixel are splatted (the frame's depth there agrees with
+            the voxel's within the tolerance, or is missing): a voxel hidden at its centre, or one
+            whose centre ray passes by the object (a silhouette voxel), would otherwise cover,
+            with its splat's overhang, pixels where a farther instance is visible.
+        tolerance, tolerance_rel: the depth agreement of that test (m, fraction of z).
+
+    Returns:
+        instance: (H, W) int32 nearest instance at each pixel, -1 where none.
+        z: (H, W) float32 depth (m) of that voxel's centre, 0 where none.
+    """
+    H, W = intr.height, intr.width
+    key_img = np.full((H, W), np.inf, np.float64)
+    T = np.asarray(T_world_cam, np.float64)
+    R, t = T[:3, :3], T[:3, 3]
+    vis = _visible_instances(rs, R, t, intr, near)
+    if vis.any():
+        if vis.all():
+            pts, inst = rs.centres, rs.instance
+        else:
+            sel = np.repeat(vis, np.diff(rs.offsets))
+            pts, inst = rs.centres[sel], rs.instance[sel]
+        pc = (pts - t) @ R
+        z = pc[:, 2]
+        ok = z > near
+        pc, z, inst = pc[ok], z[ok], inst[ok]
+        u = np.rint(pc[:, 0] / z * intr.fx + intr.cx)
+        v = np.rint(pc[:, 1] / z * intr.fy + intr.cy)
+        side = splat_scale * max(intr.fx, intr.fy) * rs.voxel_size / z
+        h = np.maximum(np.ceil((side - 1.0) * 0.5), 0).astype(np.int64)
+        inside = (u + h >= 0) & (u - h <= W - 1) & (v + h >= 0) & (v - h <= H - 1)
+        if depth is not None and inside.any():
+            inside &= _centre_visible(u, v, z, depth, tolerance, tolerance_rel)
+        if inside.any():
+            u, v, z, inst, h = u[inside].astype(np.int64), v[inside].astype(np.int64), z[inside], inst[inside], h[inside]
+            key = np.rint(z / Z_QUANTUM) * _ID_SCALE + inst
+            lev = _level_of(h)
+            scale = _scale_of(lev)
+            for sc in np.unique(scale).tolist():
+                m = scale == sc
+                _splat_cascade(key_img, u[m], v[m], key[m], lev[m], int(sc))
+    inst_img = np.full((H, W), -1, np.int32)
+    z_img = np.zeros((H, W), np.float32)
+    hit = key_img < np.inf
+    if hit.any():
+        k = np.where(hit, key_img, 0.0).astype(np.int64)  # exact: keys are integers < 2**53
+        np.copyto(inst_img, (k & (2**ID_BITS - 1)).astype(np.int32), where=hit)
+        np.copyto(z_img, (k >> ID_BITS).astype(np.float32) * np.float32(Z_QUANTUM), where=hit)
+    return inst_img, z_img
+
+
+def _scale_of(h: np.ndarray) -> np.ndarray:
+    """Grid coarsening of splats of half-width ``h``: 1 below 8, then ``2**floor(log2(h / 4))``."""
+    h = np.asarray(h, np.int64)
+    out = np.ones(h.shape, np.int64)
+    big = h >= 8
+    if big.any():
+        out[big] = np.left_shift(1, np.floor(np.log2(h[big] / 4.0)).astype(np.int64))
+    return out
+
+
+def _splat_cascade(key_img: np.ndarray, u: np.ndarray, v: np.ndarray, key: np.ndarray, h: np.ndarray,
+                   scale: int = 1) -> None:
+    """Min-composite square splats of several half-widths with one canvas (in place).
+
+    A min-filter with a ``2a+1`` square followed by one with a ``2b+1`` square is a min-filter
+    with a ``2(a+b)+1`` square, and min-filters commute with taking the minimum of images. So
+    the splats are written in order of decreasing half-width, each level followed by a filter
+    of the difference to the next one: every splat ends up filtered by exactly its own
+    half-width, for a total kernel width of ``max(h)`` instead of ``sum(h)``.
+
+    With ``scale > 1`` the canvas is ``scale`` times coarser (half-widths ``ceil(h / scale)``,
+    which cover at least the full-resolution squares) and upsampled (nearest) at the end: large
+    splats cost a fraction, their edges moving outwards by less than ``scale`` pixels
+    (``scale <= h / 4``).
+    """
+    H, W = key_img.shape
+    hmax = int(h.max())
+    x0, x1 = max(int(u.min()) - hmax, 0), min(int(u.max()) + hmax, W - 1)
+    y0, y1 = max(int(v.min()) - hmax, 0), min(int(v.max()) + hmax, H - 1)
+    if x0 > x1 or y0 > y1:
+        return
+    cw, ch = x1 - x0 + 1 + 2 * hmax, y1 - y0 + 1 + 2 * hmax
+    cu, cv = u - (x0 - hmax), v - (y0 - hmax)
+    ok = (cu >= 0) & (cu < cw) & (cv >= 0) & (cv < ch)
+    s = max(int(scale), 1)
+    cu, cv, key, hc = cu[ok] // s, cv[ok] // s, key[ok], -(-h[ok] // s)
+    gw, gh = -(-cw // s), -(-ch // s)
+    canvas = np.full((gh, gw), np.inf, np.float64)
+    levels = np.unique(hc)[::-1]
+    order = np.argsort(-hc, kind="stable")
+    bounds = np.flatnonzero(np.diff(hc[order])) + 1
+    for k, grp in enumerate(np.split(order, bounds)):
+        np.minimum.at(canvas, (cv[grp], cu[grp]), key[grp])
+        step = int(levels[k] - (levels[k + 1] if k + 1 < levels.size else 0))
+        if step > 0:
+            canvas = cv2.erode(canvas, np.ones((2 * step + 1, 2 * step + 1), np.uint8),
+                               borderType=cv2.BORDER_CONSTANT, borderValue=np.inf)
+    if s > 1:
+        canvas = cv2.resize(canvas, (gw * s, gh * s), interpolation=cv2.INTER_NEAREST)
+    out = key_img[y0:y1 + 1, x0:x1 + 1]
+    np.minimum(out, canvas[hmax:hmax + (y1 - y0 + 1), hmax:hmax + (x1 - x0 + 1)], out=out)
+
+
+def occlusion_test(instance: np.ndarray, z: np.ndarray, depth: np.ndarray, intr: Intrinsics, T_world_cam: np.ndarray,
+                   lookup: VoxelLookup | None, voxel_size: float, tolerance: float, tolerance_rel: float,
+                   invalid_depth: str = "drop") -> np.ndarray:
+    """Labels of the pixels covered by splats (see the module docstring, step 4).
+
+    Args:
+        instance: (H, W) int32 rendered instances (-1 none).
+        z: (H, W) float32 rendered voxel-centre depth (m).
+        depth: (H, W) float32 frame depth (m), 0 or NaN = invalid.
+        intr: the frame's intrinsics.
+        T_world_cam: (4, 4) camera-to-world transform.
+        lookup: voxel -> instance membership (None: depth agreement only).
+        voxel_size: voxel edge (m) of the lookup.
+        tolerance: absolute depth tolerance (m).
+        tolerance_rel: relative depth tolerance (fraction of ``z``).
+        invalid_depth: ``"drop"`` or ``"keep"`` (the nearest splat's instance) pixels without depth.
+
+    Returns:
+        (H, W) int32 labels, -1 where no instance is visible.
+    """
+    out = np.full(instance.shape, -1, np.int32)
+    covered = instance >= 0
+    bx, by, bw, bh = cv2.boundingRect(covered.view(np.uint8))
+    if bw == 0 or bh == 0:
+        return out
+    win = (slice(by, by + bh), slice(bx, bx + bw))
+    cov = covered[win]
+    inst = instance[win]
+    zz = z[win]
+    dd = np.asarray(depth, np.float32)[win]
+    valid = dd > 0  # False for NaN too
+    agree = np.abs(dd - zz) <= np.float32(tolerance) + np.float32(tolerance_rel) * zz
+    agree &= valid
+    if invalid_depth == "keep":
+        agree |= ~valid
+    agree &= cov
+    res = np.where(agree, inst, np.int32(-1))
+    if lookup is not None and lookup.keys.size:
+        member = lookup.query_image(dd, bx, by, intr, T_world_cam, voxel_size, valid & cov)
+        hit = member >= 0
+        res[hit] = member[hit]
+    out[win] = res
+    return out
+
+
+@dataclass
+class FrameProjection:
+    """The instances visible in one frame.
+
+    Attributes:
+        labels: (H, W) int32 instance (map row) at each pixel, -1 none; only kept instances.
+        ids: (N,) int64 kept instances, ascending.
+        areas: (N,) int64 their pixel counts.
+        boxes: (N, 4) float64 tight boxes ``x, y, w, h`` (px, COCO xywh; x + w exclusive).
+        rles: N COCO compressed RLEs of the masks.
+    """
+
+    labels: np.ndarray
+    ids: np.ndarray
+    areas: np.ndarray
+    boxes: np.ndarray
+    rles: list[dict]
+
+    def __len__(self) -> int:
+        return int(self.ids.shape[0])
+
+
+def project_frame(rs: RenderSet, depth: np.ndarray, intr: Intrinsics, T_world_cam: np.ndarray, *,
+                  min_area: float, depth_tolerance: float = 0.10, depth_tolerance_rel: float = 0.02,
+                  invalid_depth: str = "drop", splat_scale: float = 1.0, near: float = 0.05) -> FrameProjection:
+    """Render, occlusion-test and filter the instances of a map in one frame.
+
+    Args:
+        rs: the prepared instances.
+        depth: (H, W) float32 frame depth (m), 0 = invalid.
+        intr: the frame's intrinsics.
+        T_world_cam: (4, 4) camera-to-world transform.
+        min_area: projections with fewer pixels (after the occlusion test) are dropped.
+        depth_tolerance, depth_tolerance_rel, invalid_depth: see :func:`occlusion_test`.
+        splat_scale, near: see :func:`render_instances`.
+
+    Returns:
+        The kept projections.
+    """
+    if depth.shape != (intr.height, intr.width):
+        raise ValueError(f"depth shape {depth.shape} does not match the intrinsics {intr.width}x{intr.height}")
+    inst, z = render_instances(rs, intr, T_world_cam, splat_scale, near, None, depth_tolerance, depth_tolerance_rel)
+    lab = occlusion_test(inst, z, depth, intr, T_world_cam, rs.lookup, rs.voxel_size, depth_tolerance,
+                         depth_tolerance_rel, invalid_depth)
+    counts = np.bincount(lab.reshape(-1) + 1, minlength=rs.num_instances + 1)[1:]
+    ids = np.flatnonzero(counts >= max(min_area, 1)).astype(np.int64)
+    if ids.size == 0:
+        lab[:] = -1
+        return _empty(lab)
+    if ids.size < np.count_nonzero(counts):
+        keep = np.zeros(rs.num_instances + 1, bool)
+        keep[ids + 1] = True
+        lab = np.where(keep[lab + 1], lab, np.int32(-1))
+    rles, boxes, areas = encode_label_image(lab, ids)
+    return FrameProjection(lab, ids, areas, boxes, rles)
+
+
+def _empty(lab: np.ndarray) -> FrameProjection:
+    return FrameProjection(lab, np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 4)), [])

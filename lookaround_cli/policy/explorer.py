@@ -1,0 +1,260 @@
+"""The macro-step engine: a goal in, the planner drives the robot for up to N steps, maps updated.
+
+One :class:`Explorer` serves the gymnasium environment (training), the online runner (``explore
+run``) and evaluation, so all goal policies (learned, random goals, frontier) are driven the same
+way: at each decision point a goal is chosen; the planner
+(:class:`~lookaround_cli.policy.planner.Planner`, on the robot's own occupancy grid) turns it into
+forward/turn actions for at most ``goal_interval`` steps; the macro-step ends early when the goal
+is reached or turns out unreachable (after at least one action, so every macro-step advances the
+clock); the episode ends after ``episode_steps`` actions. Every frame goes into the robot's maps
+(:class:`~.state.ExplorationMap`) through the detection source and the per-view cache.
+"""
+
+from __future__ import annotations
+
+import copy
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from lookaround_cli.mapping.detections import FrameDetections
+from lookaround_cli.mapping.occupancy import OccupancyGrid
+from lookaround_cli.mapping.voxel_map import VoxelObservation, observe_frame
+from lookaround_cli.policy.config import ExplorerConfig
+from lookaround_cli.policy.detectors import DetectionSource, ViewCache, view_id_of, view_key
+from lookaround_cli.policy.interface import ExplorationBackend, SensorFrame
+from lookaround_cli.policy.planner import Planner, PlannerConfig, PlanStatus
+from lookaround_cli.policy.state import ExplorationMap
+from lookaround_cli.sim.agent import Action, AgentState
+
+FrameHook = Callable[[SensorFrame], None]
+
+
+def snapshot_grid(grid: OccupancyGrid) -> OccupancyGrid:
+    """An independent copy of an occupancy grid (same version number)."""
+    g = copy.copy(grid)
+    g.origin = grid.origin.copy()
+    g.obstacle_hits = grid.obstacle_hits.copy()
+    g.explored = grid.explored.copy()
+    g.collision = grid.collision.copy()
+    return g
+
+
+@dataclass
+class MacroStep:
+    """What one goal did.
+
+    Attributes:
+        goal: (2,) the goal (m) or None when the policy had none.
+        start: robot pose when the goal was set.
+        steps: actions taken (1..goal_interval).
+        status: ``budget`` (the N steps ran out), ``reached``, ``unreachable``, ``no-goal``.
+        collisions: blocked motions.
+    """
+
+    goal: np.ndarray | None
+    start: AgentState
+    steps: int
+    status: str
+    collisions: int
+
+
+@dataclass
+class Timing:
+    """Seconds spent per part (for benchmarks)."""
+
+    sensor: float = 0.0
+    detect: float = 0.0
+    maps: float = 0.0
+    plan: float = 0.0
+    frames: int = 0
+    detector_runs: int = 0
+
+    def to_dict(self) -> dict[str, float]:
+        return {"sensor_s": self.sensor, "detect_s": self.detect, "maps_s": self.maps, "plan_s": self.plan,
+                "frames": self.frames, "detector_runs": self.detector_runs}
+
+
+@dataclass
+class EpisodeLog:
+    """The decisions and per-step trace of an episode.
+
+    Attributes:
+        macro: the macro-steps in order.
+        trace: per-step rows (step, stamp, pose, disagreement, explored...) when tracing.
+    """
+
+    macro: list[MacroStep] = field(default_factory=list)
+    trace: list[dict] = field(default_factory=list)
+
+
+class Explorer:
+    """Drives a backend with goals and keeps the robot's maps.
+
+    Args:
+        backend: the simulator or robot.
+        detector: the detection source.
+        config: macro-step and map settings.
+        num_classes: K.
+        cache: per-view cache (None: detect every frame).
+        on_frame: called with every frame (first one included), e.g. to write a log.
+        trace: record a per-step trace with the disagreement total (costs one instance
+            extraction per step).
+    """
+
+    def __init__(self, backend: ExplorationBackend, detector: DetectionSource, config: ExplorerConfig, num_classes: int,
+                 cache: ViewCache | None = None, on_frame: FrameHook | None = None, trace: bool = False) -> None:
+        self.backend = backend
+        self.detector = detector
+        self.config = config
+        self.num_classes = int(num_classes)
+        self.cache = cache
+        self.on_frame = on_frame
+        self.trace_enabled = trace
+        self.planner = Planner(PlannerConfig(agent_radius_m=backend.agent_radius_m, turn_deg=backend.turn_deg,
+                                             inflation_margin_m=config.inflation_margin_m))
+        self.timing = Timing()
+        self._plan_grid: OccupancyGrid | None = None
+        self._since_replan = 0
+        self.map: ExplorationMap | None = None
+        self.frame: SensorFrame | None = None
+        self.steps = 0
+        self.log = EpisodeLog()
+
+    # ------------------------------------------------------------------------ episode
+    @property
+    def state(self) -> AgentState:
+        assert self.frame is not None, "call reset() first"
+        return self.frame.state
+
+    @property
+    def pose(self) -> tuple[float, float, float]:
+        s = self.state
+        return (s.x, s.y, s.yaw)
+
+    @property
+    def done(self) -> bool:
+        return self.steps >= self.config.episode_steps
+
+    @property
+    def steps_left(self) -> int:
+        return max(self.config.episode_steps - self.steps, 0)
+
+    def reset(self, start: AgentState | None = None, seed: int | None = None) -> SensorFrame:
+        """Start an episode: new empty maps, the first frame observed."""
+        t = time.perf_counter()
+        frame = self.backend.reset(start, seed)
+        self.timing.sensor += time.perf_counter() - t
+        self.map = ExplorationMap(self.num_classes, self.config.map, self.config.occupancy, self.backend.floor_z,
+                                  frame.state.xy, self.backend.agent_radius_m)
+        self.planner.set_goal(None)
+        self.steps = 0
+        self.log = EpisodeLog()
+        self._ingest(frame)
+        return frame
+
+    # ------------------------------------------------------------------------ frames
+    def _voxel_obs(self, frame: SensorFrame) -> VoxelObservation:
+        cfg = self.config.detector
+        key = view_key(self.backend.scene_key, frame.T_world_cam, cfg.cache_xy_m, cfg.cache_yaw_deg)
+        use_cache = self.cache is not None and bool(self.backend.scene_key)
+        if use_cache:
+            hit = self.cache.get(key)  # type: ignore[union-attr]
+            if hit is not None:
+                return hit
+        t = time.perf_counter()
+        dets: FrameDetections = self.detector.detect(frame, view_id_of(key))
+        self.timing.detect += time.perf_counter() - t
+        self.timing.detector_runs += 1
+        obs = observe_frame(frame.depth, self.backend.intrinsics, frame.T_world_cam, dets, self.config.map)
+        if use_cache:
+            self.cache.put(key, obs)  # type: ignore[union-attr]
+        return obs
+
+    def _ingest(self, frame: SensorFrame) -> None:
+        assert self.map is not None
+        t = time.perf_counter()
+        vo = self._voxel_obs(frame)
+        s = frame.state
+        self.map.add_frame(frame.depth, self.backend.intrinsics, frame.T_world_cam, (s.x, s.y, s.yaw), vo)
+        self.timing.maps += time.perf_counter() - t
+        self.timing.frames += 1
+        self.frame = frame
+        if self.trace_enabled:
+            self.log.trace.append({"step": self.steps, "stamp_ns": int(frame.stamp_ns), "x": s.x, "y": s.y, "yaw": s.yaw,
+                                   "disagreement": self.map.disagreement_total(),
+                                   "explored_m2": self.map.explored_m2(), "instances": len(self.map.instances())})
+        if self.on_frame is not None:
+            self.on_frame(frame)
+
+    # ------------------------------------------------------------------------ driving
+    def _refresh_plan_map(self) -> None:
+        """Give the planner a fresh copy of the map (it replans on it)."""
+        assert self.map is not None
+        self._plan_grid = snapshot_grid(self.map.grid)
+        self._since_replan = 0
+        self.planner.set_goal(self.planner.goal)  # drop the cached distance field
+
+    def _next_action(self, goal: np.ndarray | None) -> tuple[Action, str]:
+        if goal is None:
+            return Action.TURN_LEFT, "no-goal"
+        assert self.map is not None
+        s = self.state
+        t = time.perf_counter()
+        if self.config.replan_every <= 1:
+            grid = self.map.grid
+        else:
+            if self._plan_grid is None or self._since_replan >= self.config.replan_every:
+                self._refresh_plan_map()
+            grid = self._plan_grid
+            self._since_replan += 1
+        res = self.planner.plan(grid, s.x, s.y, s.yaw)
+        self.timing.plan += time.perf_counter() - t
+        if res.status != PlanStatus.MOVING:
+            return Action.TURN_LEFT, res.status.value
+        return res.action, "moving"
+
+    def drive(self, goal: np.ndarray | None, max_steps: int | None = None) -> MacroStep:
+        """Drive towards ``goal`` for at most ``max_steps`` (default ``goal_interval``) actions.
+
+        With no goal, or a goal already reached or unreachable, the robot turns once in place
+        (looking around) and the macro-step ends. The episode's step budget is never exceeded.
+
+        Args:
+            goal: (2,) world goal (m) or None.
+            max_steps: step limit of this macro-step.
+
+        Returns:
+            What happened.
+        """
+        assert self.map is not None, "call reset() first"
+        budget = min(self.config.goal_interval if max_steps is None else int(max_steps), self.steps_left)
+        g = None if goal is None else np.asarray(goal, np.float64).reshape(2)
+        self.planner.set_goal(g)
+        self._plan_grid = None
+        start = self.state
+        status, taken, bumps = "budget", 0, 0
+        for k in range(budget):
+            action, st = self._next_action(g)
+            if st != "moving" and k > 0:
+                status = st
+                break
+            before = self.state
+            t = time.perf_counter()
+            frame = self.backend.step(action)
+            self.timing.sensor += time.perf_counter() - t
+            self.steps += 1
+            taken += 1
+            if frame.collided:
+                bumps += 1
+                self.map.mark_collision(frame.state.xy, before.yaw)
+                self._plan_grid = None
+            self._ingest(frame)
+            if st != "moving":
+                status = st
+                break
+        ms = MacroStep(g, start, taken, status, bumps)
+        self.log.macro.append(ms)
+        return ms

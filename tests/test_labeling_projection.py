@@ -1,0 +1,163 @@
+"""Projection of instances into frames: splats, occlusion test, membership lookup, RLE encoding."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from lookaround_cli.geometry.camera import Intrinsics
+from lookaround_cli.io import coco as coco_io
+from lookaround_cli.labeling.projection import RenderSet, VoxelLookup, _level_of, project_frame, render_instances
+from lookaround_cli.labeling.rle import encode_counts, label_image_rles
+from lookaround_cli.mapping.instances import extract_instances
+from lookaround_cli.mapping.noise import BoxScene, detections_from_instances, look_at
+from lookaround_cli.mapping.voxel_map import SemanticVoxelMap, pack_keys
+
+INTR = Intrinsics.from_hfov(np.deg2rad(70), 320, 240)
+
+
+def _orbit(n: int, radius: float, centre=(0.0, 0.0), height: float = 1.4) -> list[np.ndarray]:
+    out = []
+    for a in np.linspace(0, 2 * np.pi, n, endpoint=False):
+        eye = [centre[0] + radius * np.cos(a), centre[1] + radius * np.sin(a), height]
+        out.append(look_at(eye, [centre[0], centre[1], 0.4]))
+    return out
+
+
+def _map(scene: BoxScene, poses: list[np.ndarray]) -> SemanticVoxelMap:
+    vmap = SemanticVoxelMap(6)
+    for T in poses:
+        depth, inst = scene.render(INTR, T)
+        dets, _ = detections_from_instances(inst, scene.instance_classes, 6)
+        vmap.add_frame(depth, INTR, T, dets)
+    return vmap
+
+
+# ------------------------------------------------------------------------------------- RLE
+
+
+def test_label_image_rles_match_pycocotools() -> None:
+    mask_api = pytest.importorskip("pycocotools.mask")
+    rng = np.random.default_rng(0)
+    lab = np.full((37, 53), -1, np.int32)
+    lab[3:20, 5:30] = 2
+    lab[10:37, 20:53] = 7
+    lab[rng.random(lab.shape) < 0.05] = 3
+    lab[0, :] = 9  # touches the top border: runs cross columns
+    lab[-1, :] = 9
+    ids = np.array([7, 2, 3, 9, 11])
+    for i, r in zip(ids, label_image_rles(lab, ids)):
+        ref = mask_api.encode(np.asfortranarray((lab == i).astype(np.uint8)))
+        assert r["counts"] == ref["counts"].decode()
+        assert r["size"] == [37, 53]
+        assert np.array_equal(coco_io.rle_to_mask(r), lab == i)
+
+
+def test_encode_counts_large_values() -> None:
+    counts = np.array([0, 5, 100000, 3, 2**20, 7, 1])
+    assert encode_counts(counts) == coco_io._encode_counts(counts.tolist())
+
+
+# --------------------------------------------------------------------------------- splats
+
+
+def test_level_rounding_bounds() -> None:
+    h = np.arange(0, 400)
+    lev = _level_of(h)
+    assert np.all(lev >= h) and np.all(lev <= np.ceil(h * 1.125) + 1)
+    assert np.array_equal(lev[:16], h[:16])
+    assert np.unique(lev[16:31]).size == 8  # eight levels per octave
+
+
+def test_single_voxel_footprint_is_its_projected_size() -> None:
+    intr = Intrinsics(100.0, 100.0, 49.5, 49.5, 100, 100)
+    vmap = SemanticVoxelMap(1)
+    # One voxel at the centre of the view, 1 m ahead: side 100 * 0.05 / 1 = 5 px.
+    from lookaround_cli.mapping.instances import Instances
+
+    keys = pack_keys(np.array([[0, 0, 20]]))
+    inst = Instances(np.array([1]), np.array([[0.0, 1.0]]), np.array([1]), np.array([1]), np.array([[0, 0, 1.0]]),
+                     np.array([[0.05, 0.05, 1.05]]), np.array([[0.025, 0.025, 1.025]]), keys, np.array([0, 1]), 0.05)
+    rs = RenderSet.from_instances(inst)
+    lab, z = render_instances(rs, intr, np.eye(4))
+    ys, xs = np.nonzero(lab == 0)
+    assert xs.max() - xs.min() + 1 == 5 and ys.max() - ys.min() + 1 == 5
+    np.testing.assert_allclose(z[lab == 0], 1.025, atol=1e-4)
+    del vmap
+
+
+def test_lookup_dense_equals_sparse() -> None:
+    rng = np.random.default_rng(1)
+    ijk = np.unique(rng.integers(-30, 30, size=(400, 3)), axis=0)
+    keys = np.sort(pack_keys(ijk))
+    inst = rng.integers(0, 5, size=keys.size)
+    dense = VoxelLookup(keys, inst, dilation=1)
+    sparse = VoxelLookup(keys, inst, dilation=1, max_dense_cells=0)
+    assert dense.dense is not None and sparse.dense is None
+    q = rng.integers(-35, 35, size=(5000, 3))
+    assert np.array_equal(dense.query(q), sparse.query(q))
+    exact = VoxelLookup(keys, inst, dilation=0)
+    got = exact.query(ijk)
+    order = np.argsort(pack_keys(ijk))
+    assert np.array_equal(got[order], inst)  # own voxels map to their instance
+
+
+# ------------------------------------------------------------------------------ projection
+
+
+def test_projection_matches_ground_truth_masks() -> None:
+    scene = BoxScene([[-0.6, -0.4, 0], [0.6, 0.3, 0]], [[0.2, 0.4, 0.8], [1.1, 0.8, 0.5]], [1, 5])
+    poses = _orbit(16, 3.2)
+    rs = RenderSet.from_instances(extract_instances(_map(scene, poses)))
+    ious = []
+    for T in poses[::3]:
+        depth, inst = scene.render(INTR, T)
+        fp = project_frame(rs, depth, INTR, T, min_area=25)
+        for u in fp.ids:
+            m = fp.labels == u
+            g = np.bincount(inst[m]).argmax()
+            gm = inst == g
+            ious.append((m & gm).sum() / (m | gm).sum())
+        for j, u in enumerate(fp.ids):  # tight boxes and areas
+            ys, xs = np.nonzero(fp.labels == u)
+            assert fp.areas[j] == xs.size
+            assert list(fp.boxes[j]) == [xs.min(), ys.min(), xs.max() - xs.min() + 1, ys.max() - ys.min() + 1]
+    assert min(ious) > 0.8 and np.mean(ious) > 0.92, ious
+
+
+def test_occluded_object_gets_no_label_where_hidden() -> None:
+    # A low box in front of a taller one, seen along +x: the lower part of the tall box is hidden.
+    scene = BoxScene([[0.0, -0.5, 0], [1.2, -0.4, 0]], [[0.4, 0.5, 0.7], [1.6, 0.4, 1.4]], [1, 5])
+    poses = _orbit(16, 3.0, centre=(0.8, 0.0))
+    rs = RenderSet.from_instances(extract_instances(_map(scene, poses)))
+    T = look_at([-2.2, 0.0, 0.9], [0.8, 0.0, 0.4])
+    depth, inst = scene.render(INTR, T)
+    fp = project_frame(rs, depth, INTR, T, min_area=10)
+    behind = [u for u in fp.ids if np.bincount(inst[fp.labels == u]).argmax() == 2]
+    front = [u for u in fp.ids if np.bincount(inst[fp.labels == u]).argmax() == 1]
+    assert front and behind
+    hidden_region = inst == 1  # where the front box is what the camera sees
+    lab_behind = fp.labels == behind[0]
+    # Without the occlusion test the behind box's voxels would project onto the front box:
+    from lookaround_cli.geometry.camera import project, transform_points
+
+    pts = rs.centres[rs.instance == behind[0]]
+    u, v, ok = project(transform_points(np.linalg.inv(T), pts), INTR)
+    assert hidden_region[v[ok], u[ok]].sum() > 50
+    assert (lab_behind & hidden_region).sum() == 0
+    visible = inst == 2
+    assert (lab_behind & visible).sum() / visible.sum() > 0.8
+
+
+def test_nothing_in_view_and_min_area() -> None:
+    scene = BoxScene([[0, 0, 0]], [[0.5, 0.5, 0.5]], [3])
+    poses = _orbit(12, 2.5, centre=(0.25, 0.25))
+    rs = RenderSet.from_instances(extract_instances(_map(scene, poses)))
+    T = look_at([0.25, 5.0, 1.0], [0.25, 10.0, 1.0])  # looking away
+    depth, _ = scene.render(INTR, T)
+    assert len(project_frame(rs, depth, INTR, T, min_area=1)) == 0
+    T = poses[0]
+    depth, _ = scene.render(INTR, T)
+    n = project_frame(rs, depth, INTR, T, min_area=1).areas[0]
+    assert len(project_frame(rs, depth, INTR, T, min_area=n + 1)) == 0
+    assert np.all(project_frame(rs, depth, INTR, T, min_area=n + 1).labels == -1)
