@@ -149,12 +149,16 @@ def bench_detect(ds: Dataset, arch: str, weights: str | None, frames: int, batch
         dt = time.perf_counter() - t0
         key = f"{precision}{'+channels_last' if cl else ''}"
         outputs[key] = out
-        res = evaluate_boxes(gt_sub, frames_to_results(out, ids, det.info.class_map.task_names, gt_sub))
-        rows.append({"config": key, "frames_per_s": round(frames / dt, 3), "map50": round(res.map50, 4),
-                     "detections": int(sum(len(o) for o in out))})
-    base = outputs["fp32"]
-    for r in rows:
-        r["agree_with_fp32"], r["max_score_diff"] = (round(x, 4) for x in _match(base, outputs[r["config"]]))
+        row = {"config": key, "frames_per_s": round(frames / dt, 3), "detections": int(sum(len(o) for o in out)),
+               "map50": None, "agree_with_fp32": None, "max_score_diff": None}
+        if weights:  # accuracy means something only for trained weights
+            res = evaluate_boxes(gt_sub, frames_to_results(out, ids, det.info.class_map.task_names, gt_sub))
+            row["map50"] = round(res.map50, 4)
+        rows.append(row)
+    if weights:
+        base = outputs["fp32"]
+        for r in rows:
+            r["agree_with_fp32"], r["max_score_diff"] = (round(x, 4) for x in _match(base, outputs[r["config"]]))
     return {"arch": arch, "weights": weights, "frames": frames, "batch": batch, "rows": rows}
 
 
@@ -163,6 +167,7 @@ def main() -> None:
     ap.add_argument("--data", required=True, help="dataset with ground truth (instance ids)")
     ap.add_argument("--weights", default=None, help="compact checkpoint (detect accuracy is meaningful only with trained weights)")
     ap.add_argument("--archs", default="compact", help="architectures for the fine-tuning benchmark, comma-separated")
+    ap.add_argument("--detect-archs", default="compact", help="architectures for the detect benchmark (only compact uses --weights)")
     ap.add_argument("--steps", type=int, default=6)
     ap.add_argument("--rounds", type=int, default=2)
     ap.add_argument("--micro-batch", type=int, default=4)
@@ -175,31 +180,38 @@ def main() -> None:
     ds = Dataset(a.data)
     res = {"machine": {"python": platform.python_version(), "torch": torch.__version__, "threads": a.threads,
                        "cpu_native_bf16": cpu_has_native_bf16(), "processor": platform.processor() or platform.machine()},
-           "data": str(a.data), "finetune": [], "detect": None}
+           "data": str(a.data), "finetune": [], "detect": []}
     for arch in a.archs.split(","):
         w = a.weights if arch in ("compact", "maskrcnn_mobilenet_v3_fpn") else None
         r = bench_finetune(ds, arch, w, a.steps, a.micro_batch, a.rounds)
         print(json.dumps(r))
         res["finetune"].append(r)
-    res["detect"] = bench_detect(ds, "compact", a.weights, a.frames, a.batch)
-    print(json.dumps(res["detect"]))
+    for arch in a.detect_archs.split(","):
+        w = a.weights if arch in ("compact", "maskrcnn_mobilenet_v3_fpn") else None
+        res["detect"].append(bench_detect(ds, arch, w, a.frames, a.batch))
+        print(json.dumps(res["detect"][-1]))
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_detector.json").write_text(json.dumps(res, indent=2) + "\n")
     lines = ["# Detector benchmarks", "", f"Command: `python benchmarks/bench_detector.py --data {a.data}"
-             f"{' --weights ' + a.weights if a.weights else ''} --archs {a.archs}`", "",
+             f"{' --weights ' + a.weights if a.weights else ''} --archs {a.archs} --detect-archs {a.detect_archs}`", "",
              f"Machine: {res['machine']}", "", "## Fine-tuning step (forward + backward + SGD step)", "",
              "| arch | micro-batch | images/s, all losses | images/s, plain Mask R-CNN | extra cost | triplet anchors / step |",
              "|---|---:|---:|---:|---:|---:|"]
     for r in res["finetune"]:
         lines.append(f"| {r['arch']} | {r['micro_batch']} | {r['images_per_s_full']} | {r['images_per_s_plain']} | "
                      f"{r['overhead_pct']} % | {r['mean_triplet_anchors']} |")
-    d = res["detect"]
-    lines += ["", f"## detect ({d['arch']}, {d['frames']} frames of 320x240, batch {d['batch']})", "",
-              "| config | frames/s | mAP@50 vs GT | detections | agreement with fp32 | max score diff |", "|---|---:|---:|---:|---:|---:|"]
-    for r in d["rows"]:
-        lines.append(f"| {r['config']} | {r['frames_per_s']} | {100 * r['map50']:.2f} | {r['detections']} | "
-                     f"{100 * r['agree_with_fp32']:.1f} % | {r['max_score_diff']} |")
+    def fmt(x, pct=False):
+        return "n/a" if x is None else (f"{100 * x:.2f}" if pct else f"{x}")
+
+    for d in res["detect"]:
+        lines += ["", f"## detect ({d['arch']}, {'weights ' + d['weights'] if d['weights'] else 'random weights'}, "
+                  f"{d['frames']} frames of 320x240, batch {d['batch']})", "",
+                  "| config | frames/s | mAP@50 vs GT | detections | agreement with fp32 (%) | max score diff |",
+                  "|---|---:|---:|---:|---:|---:|"]
+        for r in d["rows"]:
+            lines.append(f"| {r['config']} | {r['frames_per_s']} | {fmt(r['map50'], True)} | {r['detections']} | "
+                         f"{fmt(r['agree_with_fp32'], True)} | {fmt(r['max_score_diff'])} |")
     lines.append("")
     (out / "bench_detector.md").write_text("\n".join(lines))
     print("\n".join(lines))

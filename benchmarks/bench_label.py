@@ -272,8 +272,11 @@ def write_md(results: dict, path: Path) -> None:
     for k in r["640x480"]["cpu_time_fps"]:
         lines.append(f"| {k.replace('_', ' ')} | {r['320x240']['cpu_time_fps'][k]:.1f} | {r['640x480']['cpu_time_fps'][k]:.1f} |")
     lines.append(f"\nLoad average during the run: {r['320x240']['load_average_1min']:.1f} / {r['640x480']['load_average_1min']:.1f}.")
-    lines += ["", "The whole label step includes decoding every depth PNG twice (map pass, projection pass) and writing the "
-              "COCO JSON; the baseline is a per-point Python dict map plus a KD-tree projection (see the script's docstring).", ""]
+    lines += ["", "The whole label step includes decoding every depth PNG (once: decoded depth stays in memory between the "
+              "map pass and the projection pass, up to `depth_cache_mb`), the co-detection merge and writing the COCO JSON. "
+              "The detections (depth segments of the whole view) cover about 95 % of every frame, a worst case for the "
+              "projection, whose cost grows with the pixels covered by instances. The baseline is a per-point Python dict "
+              "map plus a KD-tree projection (see the script's docstring).", ""]
     path.write_text("\n".join(lines))
 
 

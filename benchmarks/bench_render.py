@@ -67,15 +67,17 @@ def viewpoints(scene: Scene, sim: Simulator, n: int, seed: int) -> list[np.ndarr
 
 
 def timed(fn, poses: list[np.ndarray], repeats: int) -> dict:
+    """Wall-clock frames/s (best and median pass) and CPU time per frame (all threads, best pass)."""
     fn(poses[0])  # warm-up (BVH build, caches)
-    fps = []
+    fps, cpu = [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         for T in poses:
             fn(T)
         fps.append(len(poses) / (time.perf_counter() - t))
+        cpu.append((time.process_time() - c) / len(poses))
     return {"fps_best": round(max(fps), 1), "fps_median": round(float(np.median(fps)), 1),
-            "ms_best": round(1000.0 / max(fps), 2)}
+            "ms_best": round(1000.0 / max(fps), 2), "cpu_ms": round(1000.0 * min(cpu), 2)}
 
 
 def numpy_trace(V: np.ndarray, F: np.ndarray, origin: np.ndarray, dirs: np.ndarray, chunk: int = 64) -> tuple[np.ndarray, np.ndarray]:
@@ -187,6 +189,11 @@ def main() -> None:
         for name, fn in modes.items():
             res["modes"][name] = timed(fn, poses, args.repeats)
             print(style, name, res["modes"][name], flush=True)
+        # What two otherwise idle cores would do: the ray cast runs on both (its CPU time halves in
+        # wall-clock terms), the numpy shading on one.
+        cast_cpu = res["modes"]["raycast"]["cpu_ms"]
+        res["idle_estimate_fps"] = {k: round(1000.0 / (cast_cpu / 2 + max(res["modes"][k]["cpu_ms"] - cast_cpu, 0.0)), 1)
+                                    for k in ("raycast", "depth+labels", "shaded", "observation")}
         if style == "source":
             small = Intrinsics.from_hfov(math.radians(sim.hfov_deg), 40, 30)
             res["numpy_baseline"] = numpy_baseline(scene, poses, small, args.baseline_frames)
@@ -225,6 +232,13 @@ def markdown(r: dict) -> str:
     for name, s in r["scenes"].items():
         cells = [f"{s['modes'][k]['fps_best']} fps ({s['modes'][k]['fps_median']})" for k in ("raycast", "depth+labels", "shaded", "shaded+shadows", "observation")]
         lines.append(f"| {name} | {s['triangles']} | " + " | ".join(cells) + " |")
+    lines += ["", "CPU time per frame (all threads) and the rate two otherwise idle cores would give (ray cast on both "
+              "cores, numpy on one): the measure that does not depend on what else runs on a shared machine.", "",
+              "| scene | raycast | depth+labels | shaded | observation |", "|---|---|---|---|---|"]
+    for name, s in r["scenes"].items():
+        e = s.get("idle_estimate_fps", {})
+        cells = [f"{s['modes'][k]['cpu_ms']} ms CPU -> {e.get(k, '?')} fps" for k in ("raycast", "depth+labels", "shaded", "observation")]
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
     src = r["scenes"].get("source-seed1", {})
     if "numpy_baseline" in src:
         b = src["numpy_baseline"]

@@ -8,7 +8,8 @@ import pytest
 import torch
 
 from lookaround_cli.detection.checkpoint import (
-    build_from_weights, load_weights, model_payload, save_checkpoint, subset_class_heads,
+    build_from_weights, export_checkpoint, load_weights, model_payload, read_checkpoint, save_checkpoint,
+    subset_class_heads,
 )
 from lookaround_cli.detection.class_map import ClassMap
 from lookaround_cli.detection.config import compact_config
@@ -28,7 +29,10 @@ def test_round_trip_half_and_stock(tmp_path):
     m2 = build_from_weights(loaded)
     for (k, a), b in zip(model.state_dict().items(), m2.state_dict().values()):
         assert torch.equal(a, b), k
-    ph = save_checkpoint(tmp_path / "h.pt", model_payload(model, CFG, half=True))
+    full = save_checkpoint(tmp_path / "full.pt", model_payload(model, CFG, optimizer={"state": {}}, training={"epochs": 1}))
+    ph = export_checkpoint(full, tmp_path / "h.pt", half=True)
+    exported = read_checkpoint(ph)
+    assert "optimizer" not in exported and exported["training"] == {"epochs": 1} and exported["stored_dtype"] == "float16"
     assert ph.stat().st_size < 0.6 * p.stat().st_size
     m3 = build_from_weights(load_weights(ph))
     w = "roi_heads.box_predictor.cls_score.weight"
@@ -42,6 +46,7 @@ def test_round_trip_half_and_stock(tmp_path):
         load_weights(tmp_path / "stock.pt", arch="compact")
 
 
+@pytest.mark.filterwarnings("ignore:Detected pickle protocol")
 def test_unsafe_and_broken_files(tmp_path):
     bad = tmp_path / "evil.pt"
     with open(bad, "wb") as f:

@@ -44,3 +44,9 @@ def test_info_on_a_dataset(tmp_path, capsys):
 def test_info_on_missing_path(tmp_path, capsys):
     assert main(["info", str(tmp_path / "nope")]) != 0
     assert "no such file" in capsys.readouterr().err
+
+
+def test_error_messages_keep_brackets(tmp_path, capsys):
+    # Error text is printed verbatim (no rich markup), so 'pip install x[y]' hints survive.
+    assert main(["ingest", str(tmp_path / "a[b].bag"), "--out", str(tmp_path / "o")]) != 0
+    assert "a[b].bag" in capsys.readouterr().err

@@ -161,3 +161,73 @@ def test_nothing_in_view_and_min_area() -> None:
     n = project_frame(rs, depth, INTR, T, min_area=1).areas[0]
     assert len(project_frame(rs, depth, INTR, T, min_area=n + 1)) == 0
     assert np.all(project_frame(rs, depth, INTR, T, min_area=n + 1).labels == -1)
+
+
+# ------------------------------------------------------------------------------- real data
+
+
+def test_real_recording_projection_is_consistent_with_back_projection(shared_data) -> None:
+    """open3d_livingroom (real depth, real poses), depth segments as detections, each segment's class
+    a function of where it lies: the instances projected back into the frames cover the pixels
+    of the segments that built them."""
+    import cv2
+
+    from lookaround_cli.mapping.noise import depth_segments
+    from lookaround_cli.mapping.detections import FrameDetections, boxes_from_masks
+
+    root = shared_data / "open3d_livingroom"
+    log = root / "test_scene" / "trajectory.log"
+    if not log.is_file():
+        pytest.skip("open3d_livingroom trajectory not found")
+    poses = np.array(log.read_text().split(), float).reshape(-1, 19)[:, 3:].reshape(-1, 4, 4)
+    intr = Intrinsics(525.0, 525.0, 319.5, 239.5, 640, 480).scaled(0.5, 0.5)
+    frames = []
+    for i in range(0, 40, 5):
+        raw = cv2.imread(str(root / "depth" / f"{i:05d}.png"), cv2.IMREAD_UNCHANGED)
+        depth = cv2.resize(raw.astype(np.float32) / 1000.0, (320, 240), interpolation=cv2.INTER_NEAREST)
+        seg = depth_segments(depth, min_area=400, max_segments=12)
+        ids = np.arange(1, seg.max() + 1)
+        masks = seg[None] == ids[:, None, None]
+        labels = np.zeros(ids.size, np.int64)
+        for n, m in enumerate(masks):
+            v, u = np.nonzero(m)
+            z = depth[v, u]
+            p = np.median(np.stack([(u - intr.cx) / intr.fx * z, (v - intr.cy) / intr.fy * z, z], 1), axis=0)
+            c = np.floor((poses[i][:3, :3] @ p + poses[i][:3, 3]) / 1.5).astype(int)
+            labels[n] = int(abs(c[0] * 7 + c[1] * 3 + c[2]) % 6) + 1
+        probs = np.full((ids.size, 7), 0.05, np.float32)
+        probs[np.arange(ids.size), labels] = 0.7
+        frames.append((depth, poses[i], FrameDetections(masks, probs, probs[np.arange(ids.size), labels], labels,
+                                                        boxes_from_masks(masks))))
+    vmap = SemanticVoxelMap(6)
+    for depth, T, dets in frames:
+        vmap.add_frame(depth, intr, T, dets)
+    rs = RenderSet.from_instances(extract_instances(vmap))
+    covered = []
+    for depth, T, dets in frames:
+        fp = project_frame(rs, depth, intr, T, min_area=25)
+        for m in dets.masks:
+            inner = cv2.erode(m.astype(np.uint8), np.ones((7, 7), np.uint8)).astype(bool) & (depth > 0.5)
+            if inner.sum() < 500:
+                continue
+            covered.append((fp.labels[inner] >= 0).mean())
+    assert len(covered) > 20
+    assert np.median(covered) > 0.9 and np.mean(covered) > 0.8, (np.median(covered), np.mean(covered))
+
+
+def test_invalid_depth_drop_or_keep() -> None:
+    scene = BoxScene([[0, 0, 0]], [[0.8, 0.8, 0.8]], [5])
+    poses = _orbit(12, 2.8, centre=(0.4, 0.4))
+    rs = RenderSet.from_instances(extract_instances(_map(scene, poses)))
+    T = poses[0]
+    depth, inst = scene.render(INTR, T)
+    ys, xs = np.nonzero(inst == 1)
+    cy, cx = int(ys.mean()), int(xs.mean())
+    holed = depth.copy()
+    holed[cy - 5:cy + 5, cx - 5:cx + 5] = 0  # e.g. a black screen the sensor misses
+    drop = project_frame(rs, holed, INTR, T, min_area=10)
+    keep = project_frame(rs, holed, INTR, T, min_area=10, invalid_depth="keep")
+    hole = holed == 0
+    assert (drop.labels[cy - 5:cy + 5, cx - 5:cx + 5] == -1).all()
+    assert (keep.labels[cy - 5:cy + 5, cx - 5:cx + 5] == keep.ids[0]).all()
+    assert np.array_equal(drop.labels[~hole], keep.labels[~hole])

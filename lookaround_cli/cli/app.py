@@ -6,6 +6,7 @@ import sys
 
 import typer
 from rich.console import Console
+from rich.text import Text
 
 from lookaround_cli import __version__
 from lookaround_cli.errors import LookaroundError
@@ -57,7 +58,8 @@ def main(argv: list[str] | None = None) -> int:
     except LookaroundError as e:
         if debug:
             err_console.print_exception()
-        err_console.print(f"[bold red]error:[/] {e}", highlight=False, soft_wrap=True)
+        # Text, not markup: messages quote things like 'lookaround[viz]' that rich would eat.
+        err_console.print(Text.assemble(("error: ", "bold red"), str(e)), highlight=False, soft_wrap=True)
         return e.exit_code
     except typer.Exit as e:
         return e.exit_code
@@ -75,7 +77,8 @@ def main(argv: list[str] | None = None) -> int:
         if debug:
             err_console.print_exception()
         else:
-            err_console.print(f"[bold red]internal error:[/] {type(e).__name__}: {e} (rerun with --debug for the traceback)", highlight=False)
+            err_console.print(Text.assemble(("internal error: ", "bold red"),
+                                            f"{type(e).__name__}: {e} (rerun with --debug for the traceback)"), highlight=False)
         return 1
     return 0
 

@@ -22,7 +22,7 @@ def finetune(
     weights: Optional[str] = typer.Option(None, "--weights", "-w", help="Detector to start from (checkpoint or DEFAULT); omit with --arch to train from scratch."),
     arch: Optional[str] = typer.Option(None, "--arch", help="Architecture: for training from scratch, or of a plain state_dict (r50, r50v2, compact)."),
     val: Optional[list[str]] = typer.Option(None, "--val", help="Validation labels DATASET[:LABELS] for --select best-val (never the test set). Repeatable."),
-    config: Optional[Path] = typer.Option(None, "--config", help="TOML/JSON file with these options ([finetune] table); flags override it."),
+    config: Optional[Path] = typer.Option(None, "--config", help="TOML/JSON file (a \\[finetune] table) with TrainConfig keys: lr, epochs, soft_alpha, triplet_margin, use_triplet, brightness, ...; flags override it."),
     classes: Optional[str] = typer.Option(None, "--classes", help="Task classes, comma-separated (default: the paper's six for COCO, else the checkpoint's)."),
     epochs: Optional[int] = typer.Option(None, "--epochs", help="Epochs (paper: 10)."),
     batch_size: Optional[int] = typer.Option(None, "--batch-size", help="Images per optimiser step (paper: 16; gradient accumulation)."),
@@ -54,7 +54,10 @@ def finetune(
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its last.pt."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace a run in --out."),
 ) -> None:
-    """Fine-tune a detector on labels: standard Mask R-CNN losses + soft targets + triplet loss (Disagreement Reconciliation)."""
+    """Fine-tune a detector on labels: standard Mask R-CNN losses + soft targets + triplet loss (Disagreement Reconciliation).
+
+    Several GPUs: the same arguments under [bold]torchrun --nproc_per_node=N -m lookaround_cli finetune ...[/] (DDP).
+    """
     from lookaround_cli.config_file import load_config_file
     from lookaround_cli.detection.config import default_config
     from lookaround_cli.detection.engine import TrainConfig, train

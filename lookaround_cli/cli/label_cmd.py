@@ -20,10 +20,10 @@ def label(
     method: str = typer.Option("reconciliation", "--method", "-m", help="reconciliation (ours) | seal | self-training."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output COCO JSON (default DATASET/labels/METHOD.json; "
                                                                "relative paths are relative to DATASET)."),
-    config: Optional[Path] = typer.Option(None, "--config", help="TOML/JSON with [label] and [map] options (see LabelConfig, MapConfig)."),
+    config: Optional[Path] = typer.Option(None, "--config", help=r"TOML/JSON with \[label] and \[map] tables (LabelConfig and MapConfig fields)."),
     artefacts: Optional[Path] = typer.Option(None, "--artefacts", help="Folder for PLY/PNG/map files (default DATASET/maps/OUT_STEM)."),
     no_artefacts: bool = typer.Option(False, "--no-artefacts", help="Write only the labels and their summary."),
-    rerun: bool = typer.Option(False, "--rerun", help="Also write a rerun recording (needs rerun-sdk: pip install 'lookaround[viz]')."),
+    rerun: bool = typer.Option(False, "--rerun", help=r"Also write a rerun recording (needs rerun-sdk: pip install 'lookaround\[viz]')."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing output."),
 ) -> None:
     """Turn detections into 3D-consistent pseudo-labels (COCO JSON) through the semantic voxel map."""

@@ -277,5 +277,19 @@ def model_payload(model: nn.Module, cfg: ModelConfig, half: bool = False, **extr
     return {"format": FORMAT, "version": VERSION, "model_config": cfg.to_dict(), "model": state, **extra}
 
 
+def export_checkpoint(src: Path | str, dst: Path | str, half: bool = True) -> Path:
+    """Copy a checkpoint's model (config, weights, training summary) without optimiser state,
+    optionally with float16 weights (half the size; loading casts back to float32)."""
+    obj = read_checkpoint(src)
+    if obj.get("format") != FORMAT:
+        raise InputError(f"{src}: not a lookaround checkpoint")
+    state = {k: (v.half() if half and v.is_floating_point() else v) for k, v in obj["model"].items()}
+    out = {"format": FORMAT, "version": VERSION, "model_config": obj["model_config"], "model": state}
+    if "training" in obj:
+        out["training"] = obj["training"]
+    out["stored_dtype"] = "float16" if half else "float32"
+    return save_checkpoint(dst, out)
+
+
 def _unwrap(model: nn.Module) -> nn.Module:
     return model.module if hasattr(model, "module") and isinstance(model.module, nn.Module) else model

@@ -38,9 +38,10 @@ class LabelConfig:
         map: voxel map, instance and top-down map parameters.
         map_per: ``"episode"`` (default: one map per episode, each episode its own world frame)
             or ``"dataset"`` (one map over all frames: episodes share a world frame).
-        map_score_threshold: detections with a lower score are not put into the map (our
-            choice 0.0: the paper accumulates every prediction the detector outputs; the
-            detector's own ``box_score_thresh`` applies before the cache).
+        map_score_threshold: detections with a lower score are not put into the map. Our choice
+            0.5, the same detections as the self-training baseline keeps: a torchvision detector
+            outputs everything above 0.05 (``box_score_thresh``), mostly noise, and every
+            detection in the map makes object voxels. 0 puts every cached detection in.
         self_training_threshold: score threshold of the self-training baseline (our choice 0.5).
         depth_tolerance: absolute part (m) of the occlusion test: a pixel keeps the label of the
             nearest rendered instance voxel only when the frame's depth ``d`` and the voxel
@@ -71,6 +72,8 @@ class LabelConfig:
         noise: keyword arguments of :class:`lookaround_cli.mapping.noise.ViewDependentNoise` for
             ``--detections gt-noisy[:SEED]`` (its defaults where absent; ``seed`` comes from the
             source name).
+        depth_cache_mb: decoded depth images kept in memory between the map pass and the
+            projection pass (MiB; frames beyond it are decoded again). 0 disables the cache.
         viz_samples: number of frames (evenly spaced) that get a side-by-side PNG.
         artefacts: write the PLY, PNG and voxel-map artefacts.
     """
@@ -79,7 +82,7 @@ class LabelConfig:
     classes: tuple[str, ...] | None = None
     map: MapConfig = field(default_factory=MapConfig)
     map_per: Literal["episode", "dataset"] = "episode"
-    map_score_threshold: float = 0.0
+    map_score_threshold: float = 0.5
     self_training_threshold: float = 0.5
     depth_tolerance: float = 0.10
     depth_tolerance_rel: float = 0.02
@@ -92,6 +95,7 @@ class LabelConfig:
     merge_min_ratio: float = 0.5
     gt_confidence: float = 1.0
     noise: dict[str, Any] = field(default_factory=dict)
+    depth_cache_mb: int = 512
     viz_samples: int = 6
     artefacts: bool = True
 
@@ -117,6 +121,10 @@ class LabelConfig:
             raise InputError(f"gt_confidence must be in (0, 1], got {self.gt_confidence}")
         if not 0 <= self.self_training_threshold <= 1:
             raise InputError(f"self_training_threshold must be in [0, 1], got {self.self_training_threshold}")
+        if not 0 <= self.depth_tolerance_rel < 1:
+            raise InputError(f"depth_tolerance_rel must be in [0, 1), got {self.depth_tolerance_rel}")
+        if self.depth_cache_mb < 0:
+            raise InputError(f"depth_cache_mb must be >= 0, got {self.depth_cache_mb}")
         if self.viz_samples < 0:
             raise InputError(f"viz_samples must be >= 0, got {self.viz_samples}")
 

@@ -38,7 +38,7 @@ from lookaround_cli.labeling.annotate import detection_annotations, projection_a
 from lookaround_cli.labeling.config import LabelConfig
 from lookaround_cli.labeling.consolidate import CoDetections, codetection_groups, merge_instances
 from lookaround_cli.labeling.projection import FrameProjection, RenderSet, project_frame
-from lookaround_cli.labeling.sources import DetectionSource, GroundTruth, open_source
+from lookaround_cli.labeling.sources import GT_NAMES, DetectionSource, GroundTruth, open_source, parse_source_name
 from lookaround_cli.labeling.summary import LabelSummary
 from lookaround_cli.mapping.detections import FrameDetections, boxes_from_masks
 from lookaround_cli.mapping.disagreement import instance_disagreement, topdown_disagreement
@@ -150,7 +150,10 @@ def _sample_frames(n: int, k: int) -> set[int]:
 
 
 def _estimate_floor(z_lows: list[float]) -> float:
-    return float(np.percentile(z_lows, 10)) if z_lows else 0.0
+    """Floor height (m): the 10th percentile over frames of each frame's 2nd-percentile point height."""
+    z = np.asarray(z_lows, np.float64)
+    z = z[np.isfinite(z)]
+    return float(np.percentile(z, 10)) if z.size else 0.0
 
 
 def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, out: Path | str, config: LabelConfig | None = None, *,
@@ -197,14 +200,26 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
     from lookaround_cli.classes import DEFAULT_TASK_CLASSES
 
     tentative = tuple(cfg.classes) if cfg.classes else DEFAULT_TASK_CLASSES
-    gt = GroundTruth.load(ds, tentative)
+    is_gt_source = isinstance(detections, str) and parse_source_name(detections)[0] in GT_NAMES
+
+    def load_gt(classes: tuple[str, ...]) -> GroundTruth | None:
+        # Ground truth is needed by the gt sources; for the others it only gives the quality numbers.
+        try:
+            return GroundTruth.load(ds, classes)
+        except InputError as e:
+            if is_gt_source:
+                raise
+            notes.append(f"ground truth not used for precision/recall: {e}")
+            return None
+
+    gt = load_gt(tentative)
     if isinstance(detections, str):
         source = open_source(ds, detections, cfg.classes, cfg.gt_confidence, cfg.noise, gt)
     else:
         source = detections
     classes = tuple(source.class_names)
     if gt is not None and tuple(gt.classes) != classes:
-        gt = GroundTruth.load(ds, classes)
+        gt = load_gt(classes)
     if gt is not None:
         notes.extend(gt.notes)
     cfg = cfg.updated({"classes": list(classes)})
@@ -264,10 +279,15 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
             vmap = SemanticVoxelMap(K, cfg.map)
             codet = CoDetections(cfg.map) if cfg.merge_codetected else None
             z_lows: list[float] = []
+            cache: dict[int, np.ndarray] = {}
+            budget = cfg.depth_cache_mb * 2**20
             for i in g.frames:
                 t0 = time.perf_counter()
                 depth = ds.load_depth(i)
                 timer.add("read_depth_s", time.perf_counter() - t0)
+                if depth.nbytes <= budget:
+                    cache[i] = depth
+                    budget -= depth.nbytes
                 t0 = time.perf_counter()
                 dets = source.get(i, depth)
                 timer.add("detections_s", time.perf_counter() - t0)
@@ -308,7 +328,9 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
             # Pass 2: projection into every frame of the group.
             for i in g.frames:
                 t0 = time.perf_counter()
-                depth = ds.load_depth(i)
+                depth = cache.pop(i, None)
+                if depth is None:
+                    depth = ds.load_depth(i)
                 timer.add("read_depth_s", time.perf_counter() - t0)
                 intr = ds.intrinsics(i)
                 T = ds.records[i].T_world_cam

@@ -44,6 +44,9 @@ Z_QUANTUM = 1e-4
 #: Instance ids per key (the low 20 bits of the key).
 ID_BITS = 20
 _ID_SCALE = float(2**ID_BITS)
+_ID_MASK = 2**ID_BITS - 1
+#: Key of an empty pixel: larger than any splat's (z up to 429 km), instance bits all set.
+EMPTY_KEY = float(2**52 + _ID_MASK)
 
 
 def _level_of(h: np.ndarray) -> np.ndarray:
@@ -293,22 +296,79 @@ def _visible_instances(rs: RenderSet, R: np.ndarray, t: np.ndarray, intr: Intrin
     return keep
 
 
-def _centre_visible(u: np.ndarray, v: np.ndarray, z: np.ndarray, depth: np.ndarray, tolerance: float,
-                    tolerance_rel: float) -> np.ndarray:
-    """(V,) bool: the frame's depth at the voxel's centre pixel agrees with the voxel's depth
-    (True for centres outside the image or on pixels without depth)."""
-    H, W = depth.shape
-    ui, vi = u.astype(np.int64), v.astype(np.int64)
-    inimg = (ui >= 0) & (ui < W) & (vi >= 0) & (vi < H)
-    d = np.zeros(u.shape, np.float32)
-    d[inimg] = depth[vi[inimg], ui[inimg]]
-    d = np.nan_to_num(d, nan=0.0)
-    return (d <= 0) | (np.abs(d - z) <= tolerance + tolerance_rel * z)
+def render_keys(rs: RenderSet, intr: Intrinsics, T_world_cam: np.ndarray, splat_scale: float = 1.0,
+                near: float = 0.05) -> tuple[np.ndarray, tuple[int, int, int, int] | None]:
+    """Z-buffer keys of the instance voxels rendered as square splats.
+
+    Args:
+        rs: the prepared instances.
+        intr: the frame's intrinsics.
+        T_world_cam: (4, 4) camera-to-world transform.
+        splat_scale: splat side in units of the voxel's projected size.
+        near: voxels nearer than this (m) are skipped.
+
+    Returns:
+        keys: (H, W) float64 ``round(z / Z_QUANTUM) * 2**ID_BITS + instance`` of the nearest
+            splat at each pixel, :data:`EMPTY_KEY` where none (see :func:`decode_keys`).
+        window: ``(x0, y0, x1, y1)`` (inclusive) bounding all splats, None when nothing is in view.
+    """
+    H, W = intr.height, intr.width
+    key_img = np.full((H, W), EMPTY_KEY, np.float64)
+    T = np.asarray(T_world_cam, np.float64)
+    R, t = T[:3, :3], T[:3, 3]
+    vis = _visible_instances(rs, R, t, intr, near)
+    window = None
+    if not vis.any():
+        return key_img, window
+    if vis.all():
+        pts, inst = rs.centres, rs.instance
+    else:
+        sel = np.repeat(vis, np.diff(rs.offsets))
+        pts, inst = rs.centres[sel], rs.instance[sel]
+    pc = (pts - t) @ R
+    z = pc[:, 2]
+    ok = z > near
+    pc, z, inst = pc[ok], z[ok], inst[ok]
+    u = np.rint(pc[:, 0] / z * intr.fx + intr.cx)
+    v = np.rint(pc[:, 1] / z * intr.fy + intr.cy)
+    side = splat_scale * max(intr.fx, intr.fy) * rs.voxel_size / z
+    h = np.maximum(np.ceil((side - 1.0) * 0.5), 0).astype(np.int64)
+    inside = (u + h >= 0) & (u - h <= W - 1) & (v + h >= 0) & (v - h <= H - 1)
+    if not inside.any():
+        return key_img, window
+    u, v, z, inst, h = u[inside].astype(np.int64), v[inside].astype(np.int64), z[inside], inst[inside], h[inside]
+    key = np.rint(z / Z_QUANTUM) * _ID_SCALE + inst
+    lev = _level_of(h)
+    scale = _scale_of(lev)
+    for sc in np.unique(scale).tolist():
+        m = scale == sc
+        win = _splat_cascade(key_img, u[m], v[m], key[m], lev[m], int(sc))
+        if win is not None:
+            window = win if window is None else (min(window[0], win[0]), min(window[1], win[1]),
+                                                 max(window[2], win[2]), max(window[3], win[3]))
+    return key_img, window
+
+
+def decode_keys(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Instance and depth of z-buffer keys.
+
+    Args:
+        keys: (...) float64 keys from :func:`render_keys`.
+
+    Returns:
+        instance: (...) int32, -1 where empty; z: (...) float32 voxel-centre depth (m), huge where
+        empty (so that no depth agrees with it).
+    """
+    k = keys.astype(np.int64)  # exact: keys are integers < 2**53
+    inst = (k & _ID_MASK).astype(np.int32)
+    inst[inst == _ID_MASK] = -1
+    z = (k >> ID_BITS).astype(np.float32)
+    z *= np.float32(Z_QUANTUM)
+    return inst, z
 
 
 def render_instances(rs: RenderSet, intr: Intrinsics, T_world_cam: np.ndarray, splat_scale: float = 1.0,
-                     near: float = 0.05, depth: np.ndarray | None = None, tolerance: float = 0.10,
-                     tolerance_rel: float = 0.02) -> tuple[np.ndarray, np.ndarray]:
+                     near: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
     """Z-buffered render of the instance voxels as square splats.
 
     Args:
@@ -317,55 +377,15 @@ def render_instances(rs: RenderSet, intr: Intrinsics, T_world_cam: np.ndarray, s
         T_world_cam: (4, 4) camera-to-world transform.
         splat_scale: splat side in units of the voxel's projected size.
         near: voxels nearer than this (m) are skipped.
-        depth: optional (H, W) frame depth (m, 0 = invalid). When given, only voxels that are
-            visible at their own centre pixel are splatted (the frame's depth there agrees with
-            the voxel's within the tolerance, or is missing): a voxel hidden at its centre, or one
-            whose centre ray passes by the object (a silhouette voxel), would otherwise cover,
-            with its splat's overhang, pixels where a farther instance is visible.
-        tolerance, tolerance_rel: the depth agreement of that test (m, fraction of z).
 
     Returns:
         instance: (H, W) int32 nearest instance at each pixel, -1 where none.
         z: (H, W) float32 depth (m) of that voxel's centre, 0 where none.
     """
-    H, W = intr.height, intr.width
-    key_img = np.full((H, W), np.inf, np.float64)
-    T = np.asarray(T_world_cam, np.float64)
-    R, t = T[:3, :3], T[:3, 3]
-    vis = _visible_instances(rs, R, t, intr, near)
-    if vis.any():
-        if vis.all():
-            pts, inst = rs.centres, rs.instance
-        else:
-            sel = np.repeat(vis, np.diff(rs.offsets))
-            pts, inst = rs.centres[sel], rs.instance[sel]
-        pc = (pts - t) @ R
-        z = pc[:, 2]
-        ok = z > near
-        pc, z, inst = pc[ok], z[ok], inst[ok]
-        u = np.rint(pc[:, 0] / z * intr.fx + intr.cx)
-        v = np.rint(pc[:, 1] / z * intr.fy + intr.cy)
-        side = splat_scale * max(intr.fx, intr.fy) * rs.voxel_size / z
-        h = np.maximum(np.ceil((side - 1.0) * 0.5), 0).astype(np.int64)
-        inside = (u + h >= 0) & (u - h <= W - 1) & (v + h >= 0) & (v - h <= H - 1)
-        if depth is not None and inside.any():
-            inside &= _centre_visible(u, v, z, depth, tolerance, tolerance_rel)
-        if inside.any():
-            u, v, z, inst, h = u[inside].astype(np.int64), v[inside].astype(np.int64), z[inside], inst[inside], h[inside]
-            key = np.rint(z / Z_QUANTUM) * _ID_SCALE + inst
-            lev = _level_of(h)
-            scale = _scale_of(lev)
-            for sc in np.unique(scale).tolist():
-                m = scale == sc
-                _splat_cascade(key_img, u[m], v[m], key[m], lev[m], int(sc))
-    inst_img = np.full((H, W), -1, np.int32)
-    z_img = np.zeros((H, W), np.float32)
-    hit = key_img < np.inf
-    if hit.any():
-        k = np.where(hit, key_img, 0.0).astype(np.int64)  # exact: keys are integers < 2**53
-        np.copyto(inst_img, (k & (2**ID_BITS - 1)).astype(np.int32), where=hit)
-        np.copyto(z_img, (k >> ID_BITS).astype(np.float32) * np.float32(Z_QUANTUM), where=hit)
-    return inst_img, z_img
+    keys, _ = render_keys(rs, intr, T_world_cam, splat_scale, near)
+    inst, z = decode_keys(keys)
+    z[inst < 0] = 0
+    return inst, z
 
 
 def _scale_of(h: np.ndarray) -> np.ndarray:
@@ -379,7 +399,7 @@ def _scale_of(h: np.ndarray) -> np.ndarray:
 
 
 def _splat_cascade(key_img: np.ndarray, u: np.ndarray, v: np.ndarray, key: np.ndarray, h: np.ndarray,
-                   scale: int = 1) -> None:
+                   scale: int = 1) -> tuple[int, int, int, int] | None:
     """Min-composite square splats of several half-widths with one canvas (in place).
 
     A min-filter with a ``2a+1`` square followed by one with a ``2b+1`` square is a min-filter
@@ -392,20 +412,23 @@ def _splat_cascade(key_img: np.ndarray, u: np.ndarray, v: np.ndarray, key: np.nd
     which cover at least the full-resolution squares) and upsampled (nearest) at the end: large
     splats cost a fraction, their edges moving outwards by less than ``scale`` pixels
     (``scale <= h / 4``).
+
+    Returns:
+        The image window ``(x0, y0, x1, y1)`` (inclusive) written, None if none.
     """
     H, W = key_img.shape
     hmax = int(h.max())
     x0, x1 = max(int(u.min()) - hmax, 0), min(int(u.max()) + hmax, W - 1)
     y0, y1 = max(int(v.min()) - hmax, 0), min(int(v.max()) + hmax, H - 1)
     if x0 > x1 or y0 > y1:
-        return
+        return None
     cw, ch = x1 - x0 + 1 + 2 * hmax, y1 - y0 + 1 + 2 * hmax
     cu, cv = u - (x0 - hmax), v - (y0 - hmax)
     ok = (cu >= 0) & (cu < cw) & (cv >= 0) & (cv < ch)
     s = max(int(scale), 1)
     cu, cv, key, hc = cu[ok] // s, cv[ok] // s, key[ok], -(-h[ok] // s)
     gw, gh = -(-cw // s), -(-ch // s)
-    canvas = np.full((gh, gw), np.inf, np.float64)
+    canvas = np.full((gh, gw), EMPTY_KEY, np.float64)
     levels = np.unique(hc)[::-1]
     order = np.argsort(-hc, kind="stable")
     bounds = np.flatnonzero(np.diff(hc[order])) + 1
@@ -414,52 +437,51 @@ def _splat_cascade(key_img: np.ndarray, u: np.ndarray, v: np.ndarray, key: np.nd
         step = int(levels[k] - (levels[k + 1] if k + 1 < levels.size else 0))
         if step > 0:
             canvas = cv2.erode(canvas, np.ones((2 * step + 1, 2 * step + 1), np.uint8),
-                               borderType=cv2.BORDER_CONSTANT, borderValue=np.inf)
+                               borderType=cv2.BORDER_CONSTANT, borderValue=EMPTY_KEY)
     if s > 1:
         canvas = cv2.resize(canvas, (gw * s, gh * s), interpolation=cv2.INTER_NEAREST)
     out = key_img[y0:y1 + 1, x0:x1 + 1]
     np.minimum(out, canvas[hmax:hmax + (y1 - y0 + 1), hmax:hmax + (x1 - x0 + 1)], out=out)
+    return x0, y0, x1, y1
 
 
-def occlusion_test(instance: np.ndarray, z: np.ndarray, depth: np.ndarray, intr: Intrinsics, T_world_cam: np.ndarray,
-                   lookup: VoxelLookup | None, voxel_size: float, tolerance: float, tolerance_rel: float,
-                   invalid_depth: str = "drop") -> np.ndarray:
+def occlusion_test(keys: np.ndarray, window: tuple[int, int, int, int] | None, depth: np.ndarray, intr: Intrinsics,
+                   T_world_cam: np.ndarray, lookup: VoxelLookup | None, voxel_size: float, tolerance: float,
+                   tolerance_rel: float, invalid_depth: str = "drop") -> np.ndarray:
     """Labels of the pixels covered by splats (see the module docstring, step 4).
 
     Args:
-        instance: (H, W) int32 rendered instances (-1 none).
-        z: (H, W) float32 rendered voxel-centre depth (m).
+        keys: (H, W) z-buffer keys from :func:`render_keys`.
+        window: their window (None: nothing rendered).
         depth: (H, W) float32 frame depth (m), 0 or NaN = invalid.
         intr: the frame's intrinsics.
         T_world_cam: (4, 4) camera-to-world transform.
         lookup: voxel -> instance membership (None: depth agreement only).
         voxel_size: voxel edge (m) of the lookup.
         tolerance: absolute depth tolerance (m).
-        tolerance_rel: relative depth tolerance (fraction of ``z``).
+        tolerance_rel: relative depth tolerance (fraction of ``z``, < 1).
         invalid_depth: ``"drop"`` or ``"keep"`` (the nearest splat's instance) pixels without depth.
 
     Returns:
         (H, W) int32 labels, -1 where no instance is visible.
     """
-    out = np.full(instance.shape, -1, np.int32)
-    covered = instance >= 0
-    bx, by, bw, bh = cv2.boundingRect(covered.view(np.uint8))
-    if bw == 0 or bh == 0:
+    out = np.full(keys.shape, -1, np.int32)
+    if window is None:
         return out
-    win = (slice(by, by + bh), slice(bx, bx + bw))
-    cov = covered[win]
-    inst = instance[win]
-    zz = z[win]
+    x0, y0, x1, y1 = window
+    win = (slice(y0, y1 + 1), slice(x0, x1 + 1))
+    inst, zz = decode_keys(keys[win])
+    cov = inst >= 0
     dd = np.asarray(depth, np.float32)[win]
     valid = dd > 0  # False for NaN too
+    # Empty pixels have a huge z: no depth agrees with them.
     agree = np.abs(dd - zz) <= np.float32(tolerance) + np.float32(tolerance_rel) * zz
     agree &= valid
     if invalid_depth == "keep":
-        agree |= ~valid
-    agree &= cov
+        agree |= cov & ~valid
     res = np.where(agree, inst, np.int32(-1))
     if lookup is not None and lookup.keys.size:
-        member = lookup.query_image(dd, bx, by, intr, T_world_cam, voxel_size, valid & cov)
+        member = lookup.query_image(dd, x0, y0, intr, T_world_cam, voxel_size, valid & cov)
         hit = member >= 0
         res[hit] = member[hit]
     out[win] = res
@@ -500,15 +522,15 @@ def project_frame(rs: RenderSet, depth: np.ndarray, intr: Intrinsics, T_world_ca
         T_world_cam: (4, 4) camera-to-world transform.
         min_area: projections with fewer pixels (after the occlusion test) are dropped.
         depth_tolerance, depth_tolerance_rel, invalid_depth: see :func:`occlusion_test`.
-        splat_scale, near: see :func:`render_instances`.
+        splat_scale, near: see :func:`render_keys`.
 
     Returns:
-        The kept projections.
+        The kept projections (label image, ids, areas, boxes and RLEs).
     """
     if depth.shape != (intr.height, intr.width):
         raise ValueError(f"depth shape {depth.shape} does not match the intrinsics {intr.width}x{intr.height}")
-    inst, z = render_instances(rs, intr, T_world_cam, splat_scale, near, None, depth_tolerance, depth_tolerance_rel)
-    lab = occlusion_test(inst, z, depth, intr, T_world_cam, rs.lookup, rs.voxel_size, depth_tolerance,
+    keys, window = render_keys(rs, intr, T_world_cam, splat_scale, near)
+    lab = occlusion_test(keys, window, depth, intr, T_world_cam, rs.lookup, rs.voxel_size, depth_tolerance,
                          depth_tolerance_rel, invalid_depth)
     counts = np.bincount(lab.reshape(-1) + 1, minlength=rs.num_instances + 1)[1:]
     ids = np.flatnonzero(counts >= max(min_area, 1)).astype(np.int64)

@@ -102,16 +102,21 @@ class ObservationBuilder:
         g = m.grid
 
         def pool(a: np.ndarray, how: str) -> np.ndarray:
-            c = _crop(a, iy0, ix0, n).reshape(S, f, S, f)
-            r = c.max(axis=(1, 3)) if how == "max" else c.mean(axis=(1, 3), dtype=np.float32)
+            c = _crop(a, iy0, ix0, n)
+            if c.dtype == bool:
+                c = c.view(np.uint8)
+            if how == "max":  # two reductions over contiguous axes: much faster than axis=(1, 3)
+                r = c.reshape(S, f, n).max(axis=1).reshape(S, S, f).max(axis=2)
+            else:
+                r = c.reshape(S, f, n).sum(axis=1, dtype=np.float32).reshape(S, S, f).sum(axis=2) / np.float32(f * f)
             return r[::-1]  # north up
 
         out = np.zeros(self.shape, np.uint8)
         dis = pool(m.disagreement_on_grid().values.astype(np.float32), "max")
         out[0] = np.clip(np.rint(dis * (255.0 / cfg.disagreement_full_scale)), 0, 255).astype(np.uint8)
         out[1] = np.rint(pool(g.explored, "mean") * 255.0).astype(np.uint8)
-        out[2] = pool(g.obstacle, "max").astype(np.uint8) * 255
-        out[3] = pool(m.instance_footprint_on_grid(), "max").astype(np.uint8) * 255
+        out[2] = pool(g.obstacle, "max") * 255
+        out[3] = pool(m.instance_footprint_on_grid(), "max") * 255
         out[4] = self._agent_channel(m, xy, float(state[2]), iy0, ix0)
         return out
 

@@ -1,1 +1,16 @@
-"""lookaround_cli.sim"""
+"""Headless indoor simulator on Open3D's ``RaycastingScene`` (issue 3).
+
+Modules (one job each):
+
+* ``styles``: style families (``source``, ``target``, ``plain``): palettes, textures, templates,
+  lighting, camera, sensor noise.
+* ``mesh``, ``templates``, ``layout``, ``generator``: primitives, furniture part templates, floor
+  plans, and :func:`generator.generate_apartment`.
+* ``scene``, ``ply``, ``user_mesh``: the :class:`scene.Scene` and its folder format; user meshes
+  (PLY/OBJ/glTF/GLB with labels) via :func:`user_mesh.load_user_mesh`.
+* ``navigation``: ground-truth navigable floor (:class:`navigation.NavGrid`).
+* ``materials``, ``renderer``, ``noise``: textures, the ray-cast RGB-D + labels renderer, sensor noise.
+* ``agent``, ``simulator``, ``env``: the cylinder robot, the simulator, the gymnasium env.
+* ``driver``, ``recorder``: goal-policy driving and recording (ROS 2 MCAP bag or dataset, test sets).
+* ``topdown``, ``pictures``: pictures for people.
+"""

@@ -24,7 +24,7 @@ from lookaround_cli.sim.mesh import MeshBuilder, box_from_bounds, cylinder, plac
 from lookaround_cli.sim.navigation import compute_nav_grid
 from lookaround_cli.sim.scene import Instance, PointLight, Room, Scene
 from lookaround_cli.sim.styles import Style, get_style
-from lookaround_cli.sim.templates import DISTRACTOR_TEMPLATES, TASK_TEMPLATES, Surface, Template
+from lookaround_cli.sim.templates import DISTRACTOR_TEMPLATES, TASK_TEMPLATES, Template
 
 GENERATOR_VERSION = 1
 
@@ -261,10 +261,9 @@ class _Builder:
                 yaw = rng.integers(4) * math.pi / 2 + rng.uniform(-0.15, 0.15)
                 name, a, span, z0 = "", 0.0, 0.0, 0.0
             if tpl.placement == "wall_mount":
+                # Nothing may stand below a wall-mounted object either (it could be taller).
                 fp = self.footprint(x, y, yaw, w, d)
-                if z0 < self.cfg.agent_height_m and not self.fits(fp, room):
-                    continue
-                if (self.reserved & fp).any():
+                if not self.fits(fp, room):
                     continue
             else:
                 fp = self.footprint(x, y, yaw, w, d, 0.02)
@@ -277,7 +276,7 @@ class _Builder:
                 reach_r = math.hypot(w, d) / 2 + (max(gt.size[1] for gt, *_ in group) if group else 0.0)
                 if tpl.placement != "rug" and not self.connected(fp, (x, y, reach_r)):
                     continue
-            if tpl.placement != "rug" and (tpl.placement != "wall_mount" or z0 < self.cfg.agent_height_m):
+            if tpl.placement != "rug":
                 self.occupied |= fp
             if tpl.placement not in ("rug", "wall_mount"):
                 self.reach_targets.append((x, y, reach_r))

@@ -1,6 +1,6 @@
 """Optional rerun (``.rrd``) recording of a labelling run: frames, pseudo-labels and the map on a timeline.
 
-Needs the ``rerun-sdk`` package (``pip install 'lookaround[viz]'``); :func:`require_rerun` says so
+Needs the ``rerun-sdk`` package (``pip install rerun-sdk``, the ``viz`` extra); :func:`require_rerun` says so
 clearly when it is missing. Open the file with ``rerun FILE.rrd``.
 
 Entities: ``world`` (z up); ``world/camera`` (the frame's pose) with ``world/camera/image``
@@ -20,7 +20,7 @@ from lookaround_cli.errors import InputError
 from lookaround_cli.geometry.camera import Intrinsics
 from lookaround_cli.viz.colors import class_colors
 
-INSTALL_HINT = "pip install 'lookaround[viz]' (or: pip install rerun-sdk)"
+INSTALL_HINT = "pip install rerun-sdk (the 'viz' extra of lookaround)"
 
 
 def rerun_available() -> bool:
