@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import json
 from pathlib import Path
 
@@ -113,9 +115,10 @@ def test_frames_without_detections_still_get_labels(scene_ds: Path, tmp_path: Pa
     assert np.mean(ious) > 0.9
 
 
-def test_view_dependent_noise_is_reconciled(scene_ds: Path, tmp_path: Path) -> None:
+@pytest.mark.parametrize("merge", [False, True], ids=["paper-rule", "codetection-merge"])
+def test_view_dependent_noise_is_reconciled(scene_ds: Path, tmp_path: Path, merge: bool) -> None:
     ds = Dataset(scene_ds)
-    res = run_label(ds, "gt-noisy:1", tmp_path / "rec.json", NOART)
+    res = run_label(ds, "gt-noisy:1", tmp_path / "rec.json", dataclasses.replace(NOART, merge_codetected=merge))
     gt = GroundTruth.load(ds, res.coco["info"]["config"]["classes"])
     src = open_source(ds, "gt-noisy:1", None, gt=gt)
     raw = [(i, list(zip(d.masks, d.labels))) for i in range(len(ds)) for d in [src.get(i)]]
@@ -125,9 +128,12 @@ def test_view_dependent_noise_is_reconciled(scene_ds: Path, tmp_path: Path) -> N
     print(f"object pixels with the right class: raw {raw_ok:.3f}, reconciled {lab_ok:.3f}; "
           f"wrong class: raw {raw_bad:.3f}, reconciled {lab_bad:.3f}")
     assert raw_bad > 0.2  # the noise bites
-    assert lab_ok > raw_ok + 0.15 and lab_bad < raw_bad / 2.5
     q = res.summary.quality
-    assert q["labels"]["overall"]["recall"] > q["raw"]["overall"]["recall"] + 0.15
+    if merge:  # measured: right 0.669 -> 0.913, wrong 0.331 -> 0.077
+        assert lab_ok > raw_ok + 0.15 and lab_bad < raw_bad / 2.5
+        assert q["labels"]["overall"]["recall"] > q["raw"]["overall"]["recall"] + 0.15
+    else:  # the paper's same-class components: measured right 0.669 -> 0.774, wrong 0.331 -> 0.216
+        assert lab_ok > raw_ok + 0.07 and lab_bad < raw_bad * 0.75
     assert res.summary.mean_disagreement > 0.3
 
 

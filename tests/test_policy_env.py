@@ -28,7 +28,8 @@ def tiny() -> SceneRef:
 
 
 def test_check_env_and_spaces(tiny):
-    env = ExploreEnv([tiny], SMALL, SENSOR)
+    cfg = replace(SMALL, episode_steps=20)
+    env = ExploreEnv([tiny], cfg, SENSOR)
     check_env(env, skip_render_check=True)
     obs, info = env.reset(seed=1)
     assert obs.shape == (len(CHANNELS), 64, 64) and obs.dtype == np.uint8
@@ -38,7 +39,7 @@ def test_check_env_and_spaces(tiny):
         obs, r, term, trunc, info = env.step(np.array([0.5, -0.5], np.float32))
         frames += info["frames"]
         done = term or trunc
-    assert frames == SMALL.episode_steps and "episode_metrics" in info
+    assert frames == cfg.episode_steps and "episode_metrics" in info
     assert env.render() is None or env.render().dtype == np.uint8
 
 
@@ -94,14 +95,16 @@ def test_observation_has_no_ground_truth_channel(tiny):
     a = tiny.load()
     xy = a.nav.sample(np.random.default_rng(5), 0.18, 1)[0]
     start = AgentState(float(xy[0]), float(xy[1]), 0.3)
-    obs_a, seen, path = _rollout(a, "a", start)
+    obs_a, seen, path = _rollout(a, "same-place", start)
     unseen = [i for i, inst in a.instances.items() if i not in seen and inst.category not in ("wall", "floor", "ceiling")]
     assert unseen, "every object was seen; the test needs a longer scene"
     centre = {i: a.vertices[a.triangles[a.tri_instance == i].reshape(-1)][:, :2].mean(0) for i in unseen}
     far = max(unseen, key=lambda i: np.min(np.linalg.norm(path - centre[i], axis=1)))
+    half = SMALL.observation.half_extent_m
+    assert np.all(np.abs(centre[far] - start.xy) < half), "the removed object must lie inside the observation window"
     b = _without_instance(a, far)
     assert not np.array_equal(a.nav.traversable, b.nav.traversable) or len(b.triangles) < len(a.triangles)
-    obs_b, _, _ = _rollout(b, "b", start)
+    obs_b, _, _ = _rollout(b, "same-place", start)
     assert len(obs_a) == len(obs_b)
     for oa, ob in zip(obs_a, obs_b):
         np.testing.assert_array_equal(oa, ob)

@@ -24,6 +24,9 @@ def label(
     artefacts: Optional[Path] = typer.Option(None, "--artefacts", help="Folder for PLY/PNG/map files (default DATASET/maps/OUT_STEM)."),
     no_artefacts: bool = typer.Option(False, "--no-artefacts", help="Write only the labels and their summary."),
     rerun: bool = typer.Option(False, "--rerun", help=r"Also write a rerun recording (needs rerun-sdk: pip install 'lookaround\[viz]')."),
+    merge_codetected: Optional[bool] = typer.Option(
+        None, "--merge-codetected/--no-merge-codetected",
+        help="Merge touching instances covered by the same detections (our addition; default off = the paper's same-class components)."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing output."),
 ) -> None:
     """Turn detections into 3D-consistent pseudo-labels (COCO JSON) through the semantic voxel map."""
@@ -37,7 +40,9 @@ def label(
     changes: dict = {"method": method}
     if no_artefacts:
         changes["artefacts"] = False
-    cfg = cfg.updated(changes, "--method/--no-artefacts")
+    if merge_codetected is not None:
+        changes["merge_codetected"] = merge_codetected
+    cfg = cfg.updated(changes, "--method/--no-artefacts/--merge-codetected")
     out_path = out if out is not None else Path("labels") / f"{cfg.method}.json"
     with progress_bar("label", unit="frames") as update:
         stage = {"name": None}

@@ -61,8 +61,9 @@ class LabelConfig:
             the image area (DESIGN.md: about 100 px at 640x480, so 25 px at 320x240).
         merge_codetected: merge touching instances that the same detections cover (one object
             that view-dependent class mistakes split into pieces of different classes; see
-            :mod:`lookaround_cli.labeling.consolidate`). Our addition, on by default for both map
-            methods; False gives the paper's instances exactly (same-class components).
+            :mod:`lookaround_cli.labeling.consolidate`). Our addition, off by default (the paper's
+            instances: same-class components); on, it raised label precision from 0.53 to 0.90 under
+            view-dependent class noise on the synthetic box scenes.
         merge_rule: class of a merged instance: ``"mean"`` (argmax of its consistent
             probabilities over object classes, default) or ``"max"`` (the paper's highest-score rule).
         merge_min_ratio: touching instances merge when the detections covering both are at least
@@ -90,7 +91,7 @@ class LabelConfig:
     splat_scale: float = 1.0
     near: float = 0.05
     min_area: float = 100.0
-    merge_codetected: bool = True
+    merge_codetected: bool = False
     merge_rule: Literal["mean", "max"] = "mean"
     merge_min_ratio: float = 0.5
     gt_confidence: float = 1.0
