@@ -19,7 +19,7 @@ def label(
                                         "or 'gt-noisy[:SEED]' (with view-dependent class noise)."),
     method: str = typer.Option("reconciliation", "--method", "-m", help="reconciliation (ours) | seal | self-training."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output COCO JSON (default DATASET/labels/METHOD.json; "
-                                                               "relative paths are relative to DATASET)."),
+                                                               "a relative path is relative to the working directory)."),
     config: Optional[Path] = typer.Option(None, "--config", help=r"TOML/JSON with \[label] and \[map] tables (LabelConfig and MapConfig fields)."),
     artefacts: Optional[Path] = typer.Option(None, "--artefacts", help="Folder for PLY/PNG/map files (default DATASET/maps/OUT_STEM)."),
     no_artefacts: bool = typer.Option(False, "--no-artefacts", help="Write only the labels and their summary."),
@@ -43,7 +43,8 @@ def label(
     if merge_codetected is not None:
         changes["merge_codetected"] = merge_codetected
     cfg = cfg.updated(changes, "--method/--no-artefacts/--merge-codetected")
-    out_path = out if out is not None else Path("labels") / f"{cfg.method}.json"
+    # A path the user types is relative to the working directory; the default lives in the dataset.
+    out_path = out.resolve() if out is not None else ds.root / "labels" / f"{cfg.method}.json"
     with progress_bar("label", unit="frames") as update:
         stage = {"name": None}
 
