@@ -42,7 +42,7 @@ sys.path.insert(0, str(ROOT))
 
 from lookaround_cli.geometry.camera import Intrinsics  # noqa: E402
 from lookaround_cli.sim.generator import generate_apartment  # noqa: E402
-from lookaround_cli.sim.renderer import RenderConfig, Renderer, camera_rays  # noqa: E402
+from lookaround_cli.sim.renderer import RenderConfig, Renderer, camera_rays, rotate_rays  # noqa: E402
 from lookaround_cli.sim.scene import Scene  # noqa: E402
 from lookaround_cli.sim.simulator import SimConfig, Simulator  # noqa: E402
 
@@ -171,7 +171,7 @@ def main() -> None:
         dcam = r.rays_for(intr)
 
         def raycast(T, r=r, dcam=dcam):
-            d = dcam @ T[:3, :3].T.astype(np.float32)
+            d = rotate_rays(dcam, T[:3, :3])
             rays = np.empty((len(d), 6), np.float32)
             rays[:, :3] = T[:3, 3]
             rays[:, 3:] = d

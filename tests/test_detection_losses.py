@@ -45,7 +45,7 @@ def test_batch_hard_triplet_hand_computed():
     # anchors 0 and 2: d_ap = sqrt(.8), d_an = sqrt(.4); anchors 1 and 3: d_ap = sqrt(.8), d_an = sqrt(.08)
     want = math.sqrt(0.8) + 0.3 - (math.sqrt(0.4) + math.sqrt(0.08)) / 2
     assert n == 4
-    assert abs(float(loss) - want) < 1e-6
+    assert abs(float(loss.detach()) - want) < 1e-6
     loss.backward()
     assert torch.isfinite(e.grad).all() and e.grad.abs().sum() > 0
 

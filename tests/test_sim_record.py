@@ -79,6 +79,8 @@ def test_record_ros2_bag_ingests_with_consistent_poses(scene, tmp_path):
     # occlusion and nearest-pixel lookups at grazing angles) ...
     check = check_pose_consistency(ds, n_pairs=8, gap=1)
     assert check.median > 0.95, check.summary()
+    # The --check-poses figure itself (frames 10 apart; occluded points are not compared).
+    assert check_pose_consistency(ds).median > 0.95
     # ... and, checked exactly against the scene, no camera ever sees through another frame's surface.
     for i, j in [(0, 1), (5, 6), (10, 20), (20, 30)]:
         bad, n = _free_space_violations(scene, ds, i, j)

@@ -2,7 +2,12 @@
 
 from __future__ import annotations
 
+import os
 import sys
+
+# Before numpy loads: OpenBLAS worker threads spin after each matrix product and take the cores
+# from Open3D's ray caster and torch (measured: 2x slower rendering on 2 cores).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import typer
 from rich.console import Console

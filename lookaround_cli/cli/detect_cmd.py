@@ -55,7 +55,7 @@ def detect(
     score_thresh: Optional[float] = typer.Option(None, "--score-thresh", help="Drop detections below this score (default: the model's, 0.05)."),
     min_size: Optional[int] = typer.Option(None, "--min-size", help="Model input shorter side (px); default: the checkpoint's."),
     max_size: Optional[int] = typer.Option(None, "--max-size", help="Model input longer-side limit (px)."),
-    threads: Optional[int] = typer.Option(None, "--threads", help="CPU threads for torch."),
+    threads: Optional[int] = typer.Option(None, "--threads", help="CPU threads for torch (default: all cores; 1 is faster on a busy shared machine)."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace detections of this name made with other weights/settings."),
 ) -> None:
     """Run a detector over every frame of a dataset; results are cached (rerunning is free, interrupted runs resume)."""

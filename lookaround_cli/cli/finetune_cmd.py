@@ -27,7 +27,8 @@ def finetune(
     epochs: Optional[int] = typer.Option(None, "--epochs", help="Epochs (paper: 10)."),
     batch_size: Optional[int] = typer.Option(None, "--batch-size", help="Images per optimiser step (paper: 16; gradient accumulation)."),
     micro_batch: Optional[int] = typer.Option(None, "--micro-batch", help="Images per forward pass (default 4)."),
-    lr: Optional[float] = typer.Option(None, "--lr", help="SGD learning rate (paper: 1e-4)."),
+    optimizer: Optional[str] = typer.Option(None, "--optimizer", help="sgd (paper) or adamw (faster from scratch)."),
+    lr: Optional[float] = typer.Option(None, "--lr", help="Learning rate (paper, SGD: 1e-4)."),
     momentum: Optional[float] = typer.Option(None, "--momentum", help="SGD momentum (paper: 0.9)."),
     weight_decay: Optional[float] = typer.Option(None, "--weight-decay", help="Weight decay (paper: 1e-5)."),
     schedule: Optional[str] = typer.Option(None, "--schedule", help="constant (paper) or cosine."),
@@ -45,7 +46,7 @@ def finetune(
     workers: Optional[int] = typer.Option(None, "--workers", help="DataLoader worker processes (2)."),
     device: Optional[str] = typer.Option(None, "--device", help="auto, cpu, cuda."),
     precision: Optional[str] = typer.Option(None, "--precision", help="fp32 (default) or bf16 autocast."),
-    threads: Optional[int] = typer.Option(None, "--threads", help="CPU threads for torch."),
+    threads: Optional[int] = typer.Option(None, "--threads", help="CPU threads for torch (default: all cores; 1 is faster on a busy shared machine)."),
     select: Optional[str] = typer.Option(None, "--select", help="Which checkpoint becomes model.pt: last (default) or best-val."),
     val_max_images: Optional[int] = typer.Option(None, "--val-max-images", help="Validate on at most this many images per --val source."),
     max_steps: Optional[int] = typer.Option(None, "--max-steps", help="Stop after this many optimiser steps."),
@@ -64,7 +65,7 @@ def finetune(
     from lookaround_cli.detection.train_data import LabelSource
 
     values: dict[str, Any] = load_config_file(config, "finetune")
-    flags = {"epochs": epochs, "batch_size": batch_size, "micro_batch": micro_batch, "lr": lr, "momentum": momentum,
+    flags = {"epochs": epochs, "batch_size": batch_size, "micro_batch": micro_batch, "optimizer": optimizer, "lr": lr, "momentum": momentum,
              "weight_decay": weight_decay, "schedule": schedule, "warmup_steps": warmup_steps, "grad_clip": grad_clip,
              "soft_alpha": alpha, "triplet_margin": margin, "triplet_weight": triplet_weight, "seed": seed,
              "workers": workers, "device": device, "precision": precision, "threads": threads, "select": select,
@@ -112,6 +113,8 @@ def finetune(
                     class_names=task, arch=arch if weights is not None else None, resume=resume, overwrite=overwrite,
                     on_step=on_step, on_epoch=on_epoch, on_start=on_start)
     sel = res.selection
+    if not sel:  # a non-zero DDP rank: rank 0 reports
+        return
     extra = f" (val mAP@50 {100 * sel['val_map50']:.2f})" if sel.get("val_map50") is not None else ""
     console.print(f"{res.model_path}: epoch {(sel.get('epoch') or 0) + 1} by rule '{sel.get('rule')}'{extra}; "
                   f"{res.steps} steps, {res.images_per_s:.2f} images/s")

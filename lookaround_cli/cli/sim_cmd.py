@@ -101,7 +101,7 @@ def record_cmd(
     policy: str = typer.Option("frontier", help="Goal policy: random-goals or frontier."),
     steps: int = typer.Option(200, min=1, help=_STEPS_HELP),
     fmt: str = typer.Option("ros2", "--format", help="ros2 (MCAP bag + ground_truth.json) or dataset."),
-    compressed: bool = typer.Option(False, help="Colour as JPEG CompressedImage instead of raw rgb8."),
+    compressed: bool = typer.Option(False, help="Colour as JPEG and depth as PNG compressedDepth CompressedImage (10x smaller logs)."),
     goal_interval: int = typer.Option(20, min=1, help="Steps between long-term goals."),
     seed: int = typer.Option(0, help="Seed of start pose, noise and goals."),
     no_noise: bool = typer.Option(False, "--no-noise", help="Noise-free colour and depth."),

@@ -68,6 +68,8 @@ class TrainConfig:
         batch_size: images per optimiser step (paper: 16), reached by gradient accumulation.
         micro_batch: images per forward pass (and per sampler group); ``batch_size`` is rounded up
             to a multiple of ``micro_batch * world_size``.
+        optimizer: ``sgd`` (paper) or ``adamw`` (our choice for pretraining from scratch, where
+            it converges in far fewer steps; ``momentum`` is then unused).
         lr / momentum / weight_decay: SGD (paper: 1e-4 / 0.9 / 1e-5).
         schedule: ``constant`` (paper) or ``cosine`` (decay to 0 over all steps).
         warmup_steps: linear warm-up steps (0 = none).
@@ -89,6 +91,7 @@ class TrainConfig:
     epochs: int = 10
     batch_size: int = 16
     micro_batch: int = 4
+    optimizer: str = "sgd"
     lr: float = 1e-4
     momentum: float = 0.9
     weight_decay: float = 1e-5
@@ -113,6 +116,8 @@ class TrainConfig:
             raise InputError("epochs, batch_size and micro_batch must be >= 1")
         if self.lr <= 0:
             raise InputError(f"lr must be > 0, got {self.lr}")
+        if self.optimizer not in ("sgd", "adamw"):
+            raise InputError(f"optimizer must be sgd or adamw, got {self.optimizer!r}")
         if self.schedule not in ("constant", "cosine"):
             raise InputError(f"schedule must be constant or cosine, got {self.schedule!r}")
         if self.select not in SELECT_RULES:
@@ -337,8 +342,13 @@ def train(sources: list[LabelSource], out_dir: Path | str, config: TrainConfig =
         total_steps = min(total_steps, int(config.max_steps))
 
     model.to(device).train()
+    if not config.losses.use_triplet and getattr(model.roi_heads, "embed_head", None) is not None:
+        model.roi_heads.embed_head.requires_grad_(False)  # unused: keep it out of the optimiser and of DDP
     params = [p for p in model.parameters() if p.requires_grad]
-    opt = torch.optim.SGD(params, lr=config.lr, momentum=config.momentum, weight_decay=config.weight_decay)
+    if config.optimizer == "adamw":
+        opt: torch.optim.Optimizer = torch.optim.AdamW(params, lr=config.lr, weight_decay=config.weight_decay)
+    else:
+        opt = torch.optim.SGD(params, lr=config.lr, momentum=config.momentum, weight_decay=config.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(opt, _lr_lambda(config, steps_per_epoch * config.epochs))
     start_epoch, step = 0, 0
     best: dict[str, Any] = {"rule": config.select, "epoch": None, "val_map50": None}
@@ -352,7 +362,7 @@ def train(sources: list[LabelSource], out_dir: Path | str, config: TrainConfig =
     net: nn.Module = model
     if info.enabled:
         net = nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None,
-                                                  find_unused_parameters=True)
+                                                  find_unused_parameters=False)
     log = MetricsLog(out, enabled=info.is_main, resume_epoch=start_epoch if state is not None else None)
     if info.is_main:
         out.mkdir(parents=True, exist_ok=True)

@@ -117,8 +117,12 @@ def pair_agreement(depth_i: np.ndarray, depth_j: np.ndarray, intr_i: Intrinsics,
         tol_m: agreement tolerance (m).
         sample: optional indices into frame i's valid points to use (a subsample).
 
+    Points that land behind frame j's surface (further than ``d_j + tol``) are hidden from j by
+    something in front of them and cannot be compared; they are left out. Points in front of the
+    surface (free space j saw through) count as disagreement.
+
     Returns:
-        (share of overlapping points that agree, share of points that overlap, number overlapping).
+        (share of compared points that agree, share of points that overlap, number compared).
     """
     pts, _ = backproject(depth_i, intr_i)
     if sample is not None:
@@ -129,8 +133,9 @@ def pair_agreement(depth_i: np.ndarray, depth_j: np.ndarray, intr_i: Intrinsics,
     u, v, ok = project(p_j, intr_j)
     d_j = depth_j[v, u]
     ok &= np.isfinite(d_j) & (d_j > 0)
+    overlap = int(ok.sum()) / len(pts)
+    ok &= p_j[:, 2] <= d_j + tol_m  # occluded in j: not comparable
     n_ok = int(ok.sum())
-    overlap = n_ok / len(pts)
     if n_ok < MIN_OVERLAP_POINTS:
         return float("nan"), overlap, n_ok
     agree = np.abs(p_j[ok, 2] - d_j[ok]) <= tol_m

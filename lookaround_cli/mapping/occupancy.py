@@ -200,9 +200,12 @@ class OccupancyGrid:
         if not ok.any():
             return 0
         z, xn, yn = z[ok], xn[ok], yn[ok]
-        pc = np.stack([xn * z, yn * z, z], 1)
         T = np.asarray(T_world_cam, np.float64)
-        pw = pc @ T[:3, :3].T.astype(np.float32) + T[:3, 3].astype(np.float32)
+        R, t = T[:3, :3].astype(np.float32), T[:3, 3].astype(np.float32)
+        # Explicit products instead of a BLAS matmul (whose spinning worker threads would slow the
+        # ray caster running next to it).
+        x, y = xn * z, yn * z
+        pw = np.stack([x * R[i, 0] + y * R[i, 1] + z * R[i, 2] + t[i] for i in range(3)], 1)
         hgt = pw[:, 2] - np.float32(self.floor_z)
         keep = (hgt >= -cfg.floor_min_m) & (hgt <= cfg.obstacle_max_m)
         pw, hgt = pw[keep], hgt[keep]

@@ -174,7 +174,17 @@ class CheckpointDetections:
                                                                                      threads=threads, device="cpu"))
         self.name = p.stem
 
+    @classmethod
+    def from_detector(cls, detector, name: str = "detector") -> "CheckpointDetections":
+        """Wrap an already loaded :class:`~lookaround_cli.detection.inference.Detector`."""
+        obj = cls.__new__(cls)
+        obj.detector = detector
+        obj.name = name
+        return obj
+
     def detect(self, frame: SensorFrame, view_id: int) -> FrameDetections:
+        if frame.rgb is None:
+            raise InputError("a checkpoint detector needs colour images; the backend renders depth only")
         return self.detector([frame.rgb])[0]
 
 

@@ -48,6 +48,8 @@ class MacroStep:
 
     Attributes:
         goal: (2,) the goal (m) or None when the policy had none.
+        target: (2,) the point actually driven to: the goal, or, when the goal was unreachable on
+            the map, the reachable cell nearest to it (None without a goal).
         start: robot pose when the goal was set.
         steps: actions taken (1..goal_interval).
         status: ``budget`` (the N steps ran out), ``reached``, ``unreachable``, ``no-goal``.
@@ -59,6 +61,7 @@ class MacroStep:
     steps: int
     status: str
     collisions: int
+    target: np.ndarray | None = None
 
 
 @dataclass
@@ -216,11 +219,28 @@ class Explorer:
             return Action.TURN_LEFT, res.status.value
         return res.action, "moving"
 
+    def nearest_reachable(self, goal: np.ndarray) -> np.ndarray | None:
+        """The cell the robot can reach on its map that is closest (straight line) to ``goal``."""
+        from lookaround_cli.policy.baselines import reachable_distance
+
+        assert self.map is not None
+        g = self.map.grid
+        dist, _ = reachable_distance(g, self.state.xy, self.planner.config)
+        ok = np.isfinite(dist)
+        if not ok.any():
+            return None
+        iy, ix = np.nonzero(ok)
+        c = g.cell_to_world(iy, ix)
+        k = int(np.argmin(np.sum((c - goal[None, :]) ** 2, axis=1)))
+        return c[k]
+
     def drive(self, goal: np.ndarray | None, max_steps: int | None = None) -> MacroStep:
         """Drive towards ``goal`` for at most ``max_steps`` (default ``goal_interval``) actions.
 
-        With no goal, or a goal already reached or unreachable, the robot turns once in place
-        (looking around) and the macro-step ends. The episode's step budget is never exceeded.
+        A goal the planner cannot reach on the robot's map (inside an obstacle, behind a wall
+        that has been seen) is replaced by the reachable cell nearest to it (``target``). With
+        no goal, or a goal already reached, the robot turns once in place (looking around) and
+        the macro-step ends. The episode's step budget is never exceeded.
 
         Args:
             goal: (2,) world goal (m) or None.
@@ -235,9 +255,19 @@ class Explorer:
         self.planner.set_goal(g)
         self._plan_grid = None
         start = self.state
+        target = g
         status, taken, bumps = "budget", 0, 0
         for k in range(budget):
-            action, st = self._next_action(g)
+            action, st = self._next_action(target)
+            if st == "unreachable" and k == 0 and target is not None:
+                t = time.perf_counter()
+                near = self.nearest_reachable(target)
+                self.timing.plan += time.perf_counter() - t
+                if near is not None and np.linalg.norm(near - self.state.xy) > self.planner.config.goal_radius_m:
+                    target = near
+                    self.planner.set_goal(target)
+                    self._plan_grid = None
+                    action, st = self._next_action(target)
             if st != "moving" and k > 0:
                 status = st
                 break
@@ -255,6 +285,6 @@ class Explorer:
             if st != "moving":
                 status = st
                 break
-        ms = MacroStep(g, start, taken, status, bumps)
+        ms = MacroStep(g, start, taken, status, bumps, target)
         self.log.macro.append(ms)
         return ms

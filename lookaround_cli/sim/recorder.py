@@ -355,3 +355,10 @@ def write_testset(scene: Scene, out: Path | str, n: int, sim_config: SimConfig |
     for a in anns:
         per_class[scene.classes[a["category_id"] - 1]] += 1
     return RecordSummary(out, n, len(anns), 0, 0.0, 0.0, 0, per_class)
+
+
+# Public names of the recording building blocks (the policy runner records its own episodes).
+LogSink = _Sink
+prepare_log_output = _prepare
+finish_log_output = _finish
+ground_truth_info = _gt_images_info

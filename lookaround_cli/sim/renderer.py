@@ -6,9 +6,13 @@ One ray per pixel through the pixel centre, OpenCV convention: pixel ``(u, v)`` 
 the camera-frame direction has z = 1, the hit distance in units of the direction vector *is* the
 z-depth in metres.
 
-Shading: Lambert from the ceiling lamp of the room a triangle faces (optionally shadowed) plus a
-directional "window" light and a hemispherical ambient term, on procedural triplanar textures, in
-linear light, tone mapped to sRGB with a lookup table.
+Shading: two-sided Lambert from the ceiling lamp of the room a triangle faces (optionally with
+per-pixel shadow rays), a directional "window" light and a hemispherical ambient term, on
+procedural triplanar textures, in linear light, tone mapped to sRGB with a lookup table. The
+lights are static, so irradiance is computed once per vertex of a render mesh whose triangles are
+split to at most ``max_edge_m`` and interpolated per pixel with the hit's barycentric
+coordinates (Gouraud); textures, depth and labels are per pixel. Triangle ids reported are those
+of the scene, not of the split mesh.
 """
 
 from __future__ import annotations
@@ -31,12 +35,14 @@ class RenderConfig:
         shadows: shadow rays towards the lamps; None uses the scene's lighting setting.
         threads: ray-casting threads, 0 = all cores.
         light_grid_cell_m: cell of the lookup grid that assigns each triangle to a lamp (m).
+        max_edge_m: longest triangle edge of the render mesh (m), for smooth per-vertex lighting.
     """
 
     shading: bool = True
     shadows: bool | None = None
     threads: int = 0
     light_grid_cell_m: float = 0.1
+    max_edge_m: float = 0.75
 
 
 @dataclass
@@ -69,11 +75,55 @@ def camera_rays(intr: Intrinsics) -> np.ndarray:
     return d.reshape(-1, 3)
 
 
+def rotate_rays(dcam: np.ndarray, R: np.ndarray) -> np.ndarray:
+    """World directions ``dcam @ R.T`` of (N, 3) optical-frame rays with z = 1, without BLAS.
+
+    A BLAS matrix product here wakes OpenBLAS's worker threads, which then spin for a while and
+    take the cores from the ray caster's own threads (measured: ray casting twice as slow).
+    """
+    Rf = np.asarray(R, np.float32)
+    out = np.empty((len(dcam), 3), np.float32)
+    x, y = dcam[:, 0], dcam[:, 1]
+    for j in range(3):
+        col = out[:, j]
+        np.multiply(x, Rf[j, 0], out=col)
+        col += y * Rf[j, 1]
+        col += Rf[j, 2]
+    return out
+
+
+def split_large_triangles(vertices: np.ndarray, triangles: np.ndarray, max_edge_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Split triangles 1 -> 4 until no edge is longer than ``max_edge_m``.
+
+    Returns:
+        corners (M', 3, 3) float32 of the resulting triangles and parent (M',) int64 indices into
+        ``triangles``.
+    """
+    tri = np.asarray(vertices, np.float64)[np.asarray(triangles, np.int64)]
+    parent = np.arange(len(tri))
+    out_t, out_p = [], []
+    while len(tri):
+        e = np.max(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2), axis=1)
+        small = e <= max_edge_m
+        out_t.append(tri[small])
+        out_p.append(parent[small])
+        tri, parent = tri[~small], parent[~small]
+        if not len(tri):
+            break
+        a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+        ab, bc, ca = (a + b) / 2, (b + c) / 2, (c + a) / 2
+        tri = np.concatenate([np.stack(q, 1) for q in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))])
+        parent = np.tile(parent, 4)
+    if not out_t:
+        return np.zeros((0, 3, 3), np.float32), np.zeros(0, np.int64)
+    return np.concatenate(out_t).astype(np.float32), np.concatenate(out_p)
+
+
 class Renderer:
     """Ray-cast renderer of one :class:`Scene`.
 
     Args:
-        scene: the scene (its arrays are copied into Embree once).
+        scene: the scene (its geometry is copied into Embree once).
         config: options.
     """
 
@@ -82,82 +132,97 @@ class Renderer:
 
         self._o3d = o3d
         self.scene = scene
-        self.config = config or RenderConfig()
+        self.config = cfg = config or RenderConfig()
+        corners, parent = split_large_triangles(scene.vertices, scene.triangles, cfg.max_edge_m)
+        self._parent = np.concatenate([parent, [-1]]).astype(np.int32)  # render triangle -> scene triangle
         self.rc = o3d.t.geometry.RaycastingScene()
-        if len(scene.triangles):
-            self.rc.add_triangles(o3d.core.Tensor(np.ascontiguousarray(scene.vertices, np.float32)),
-                                  o3d.core.Tensor(np.ascontiguousarray(scene.triangles, np.uint32)))
-        m = len(scene.triangles)
-        self._sentinel = m
-        # Per-triangle lookups with a trailing "no hit" row.
-        self.tri_instance = np.concatenate([scene.tri_instance.astype(np.int32), np.zeros(1, np.int32)])
+        if len(corners):
+            self.rc.add_triangles(o3d.core.Tensor(np.ascontiguousarray(corners.reshape(-1, 3))),
+                                  o3d.core.Tensor(np.arange(3 * len(corners), dtype=np.uint32).reshape(-1, 3)))
+        self.render_triangles = len(corners)
+        # Per render-triangle lookups, each with a trailing "no hit" row (index -1).
         cls = scene.instance_class_lut()
-        inst_clip = np.clip(scene.tri_instance, 0, len(cls) - 1)
-        self.tri_class = np.concatenate([cls[inst_clip], [0]]).astype(np.uint8)
+        inst = scene.tri_instance[parent] if len(parent) else np.zeros(0, np.int32)
+        self.tri_instance = np.concatenate([inst, [0]]).astype(np.int32)
+        self.tri_class = np.concatenate([cls[np.clip(inst, 0, len(cls) - 1)], [0]]).astype(np.uint8)
         self.materials = MaterialTable(scene.materials)
-        self.tri_material = np.concatenate([scene.tri_material.astype(np.int32), np.array([len(scene.materials)], np.int32)])
+        mat = scene.tri_material[parent] if len(parent) else np.zeros(0, np.int32)
+        self.tri_material = np.concatenate([mat, [len(scene.materials)]]).astype(np.int32)
+        n = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]).astype(np.float64)
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
         # Dominant normal axis per triangle, for triplanar texture coordinates.
-        if m:
-            tv = scene.vertices[scene.triangles].astype(np.float64)
-            fn = np.abs(np.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0]))
-            axis = np.argmax(fn, axis=1).astype(np.int8)
-        else:
-            axis = np.zeros(0, np.int8)
-        self.tri_axis = np.concatenate([axis, [2]]).astype(np.int8)
-        lit = scene.lighting
-        sun = -np.asarray(lit.sun_direction, np.float32)
-        self._sun_dir = (sun / (np.linalg.norm(sun) + 1e-9)).astype(np.float32)
-        # Rows: ambient, lamp and sun colours, pre-multiplied by their levels and by exposure and
-        # the tone-mapping table size, so shading ends in one matrix product.
-        gain = lit.exposure * 4095.0
-        self._light_colors = (np.stack([np.full(3, lit.ambient), np.asarray(lit.lamp_color, float) * lit.lamp_intensity,
-                                        np.asarray(lit.sun_color, float) * lit.sun_intensity]) * gain).astype(np.float32)
-        self._emissive_irr = np.float32(gain)
-        self._inv_f2 = np.float32(1.0 / lit.lamp_falloff_m ** 2)
+        self.tri_axis = np.concatenate([np.argmax(np.abs(n), axis=1), [2]]).astype(np.int8)
         self._lut = linear_to_srgb_lut(4096)
         self._ray_cache: dict[Intrinsics, np.ndarray] = {}
-        self._build_light_grid()
+        self._build_lighting(corners, n)
 
     # ------------------------------------------------------------------ lights
-    def _build_light_grid(self) -> None:
+    def _lamps(self) -> list:
         sc = self.scene
-        lo, hi = (sc.bounds() if len(sc.vertices) else (np.zeros(3), np.ones(3)))
-        lights = sc.lights
-        if not lights:  # a lamp above the middle of the scene
-            c = (lo + hi) / 2
-            from lookaround_cli.sim.scene import PointLight
-            lights = [PointLight((float(c[0]), float(c[1]), float(hi[2] - 0.3)))]
-        self.light_pos = np.array([li.position for li in lights], np.float32)
-        cell = self.config.light_grid_cell_m
-        self._lg_origin = lo[:2].astype(np.float64) - cell
+        if sc.lights:
+            return sc.lights
+        from lookaround_cli.sim.scene import PointLight
+
+        lo, hi = sc.bounds() if len(sc.vertices) else (np.zeros(3), np.ones(3))
+        c = (lo + hi) / 2
+        return [PointLight((float(c[0]), float(c[1]), float(hi[2] - 0.3)))]
+
+    def _build_lighting(self, corners: np.ndarray, n: np.ndarray) -> None:
+        """Lamp of every render triangle and the per-vertex irradiance tables."""
+        sc, lit, cell = self.scene, self.scene.lighting, self.config.light_grid_cell_m
+        lights = self._lamps()
+        self.light_pos = np.array([li.position for li in lights], np.float64)
+        lo, hi = sc.bounds() if len(sc.vertices) else (np.zeros(3), np.ones(3))
+        org = lo[:2].astype(np.float64) - cell
         w = int(np.ceil((hi[0] - lo[0]) / cell)) + 3
         h = int(np.ceil((hi[1] - lo[1]) / cell)) + 3
         iy, ix = np.mgrid[0:h, 0:w]
-        cx = self._lg_origin[0] + (ix + 0.5) * cell
-        cy = self._lg_origin[1] + (iy + 0.5) * cell
-        d2 = (cx[..., None] - self.light_pos[:, 0]) ** 2 + (cy[..., None] - self.light_pos[:, 1]) ** 2
-        grid = np.argmin(d2, axis=-1).astype(np.int32)
-        for k, li in enumerate(lights):
+        cx, cy = org[0] + (ix + 0.5) * cell, org[1] + (iy + 0.5) * cell
+        grid = np.zeros((h, w), np.int64)
+        best = np.full((h, w), np.inf)
+        for k, pos in enumerate(self.light_pos):  # nearest lamp in x-y ...
+            d2 = (cx - pos[0]) ** 2 + (cy - pos[1]) ** 2
+            grid = np.where(d2 < best, k, grid)
+            best = np.minimum(best, d2)
+        for k, li in enumerate(lights):  # ... unless a lamp's room contains the cell
             if li.region is not None:
                 x0, y0, x1, y1 = li.region
                 grid[(cx >= x0) & (cx < x1) & (cy >= y0) & (cy < y1)] = k
         self._light_grid = grid
-        # Lamp per triangle: the region/nearest lamp of a point just off the triangle's centroid on
-        # its front side (outward normal), so wall faces take the lamp of the room they face.
-        sc_ = self.scene
-        if len(sc_.triangles):
-            tv = sc_.vertices[sc_.triangles].astype(np.float64)
-            cen = tv.mean(1)
-            nrm = np.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0])
-            nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-12)
-            q = cen[:, :2] + 0.06 * nrm[:, :2]
-            gi = np.clip(((q[:, 1] - self._lg_origin[1]) / cell).astype(np.int64), 0, h - 1)
-            gj = np.clip(((q[:, 0] - self._lg_origin[0]) / cell).astype(np.int64), 0, w - 1)
-            tri_light = grid[gi, gj]
-        else:
-            tri_light = np.zeros(0, np.int64)
-        self.tri_light_pos = np.concatenate([self.light_pos[tri_light], np.zeros((1, 3), np.float32)]).astype(np.float32)
-        self._lg_cell = cell
+        m = len(corners)
+        # Each triangle takes the lamp of the room it faces: looked up just off its centroid on the
+        # front (outward-normal) side, so a wall face is lit by the room it belongs to.
+        q = corners.mean(1)[:, :2] + 0.06 * n[:, :2] if m else np.zeros((0, 2))
+        gi = np.clip(((q[:, 1] - org[1]) / cell).astype(np.int64), 0, h - 1)
+        gj = np.clip(((q[:, 0] - org[0]) / cell).astype(np.int64), 0, w - 1)
+        lamp = self.light_pos[grid[gi, gj]] if m else np.zeros((0, 3))
+        self.tri_light_pos = np.concatenate([lamp, np.zeros((1, 3))]).astype(np.float32)
+        gain = lit.exposure * 4095.0  # tone-mapping table size folded in
+        amb_col = np.full(3, lit.ambient) * gain
+        lamp_col = np.asarray(lit.lamp_color, float) * lit.lamp_intensity * gain
+        sun_col = np.asarray(lit.sun_color, float) * lit.sun_intensity * gain
+        sun = -np.asarray(lit.sun_direction, float)
+        sun /= np.linalg.norm(sun) + 1e-12
+        P = corners.astype(np.float64)  # (m, 3, 3)
+        Lv = lamp[:, None, :] - P
+        d2 = np.einsum("mkc,mkc->mk", Lv, Lv) + 1e-6
+        cos = np.abs(np.einsum("mkc,mc->mk", Lv, n)) / np.sqrt(d2)  # two-sided
+        lamp_term = cos / (1.0 + d2 / lit.lamp_falloff_m ** 2)  # (m, 3 vertices)
+        rest = (0.85 + 0.15 * n[:, 2])[:, None] * amb_col + np.abs(n @ sun)[:, None] * sun_col  # (m, 3 colours)
+        emis = self.materials.emissive[self.tri_material[:-1]]
+        lamp_v = lamp_term[:, :, None] * lamp_col  # (m, 3 vertices, 3 colours)
+        rest_v = np.repeat(rest[:, None, :], 3, axis=1)
+        lamp_v[emis] = 0.0
+        rest_v[emis] = gain
+
+        def table(vals: np.ndarray) -> np.ndarray:
+            """(m + 1, 9): value at vertex 0, then the differences to vertices 1 and 2 (sentinel row 0)."""
+            t = np.concatenate([vals[:, 0], vals[:, 1] - vals[:, 0], vals[:, 2] - vals[:, 0]], axis=1)
+            return np.concatenate([t, np.zeros((1, 9))]).astype(np.float32)
+
+        self._irr_all = table(lamp_v + rest_v)
+        self._irr_lamp = table(lamp_v)
+        self._irr_rest = table(rest_v)
 
     # ------------------------------------------------------------------ rays
     def rays_for(self, intr: Intrinsics) -> np.ndarray:
@@ -178,15 +243,16 @@ class Renderer:
             directions: (N, 3) float world directions (hit distances are in their length units).
 
         Returns:
-            t: (N,) float32 hit distance (inf = miss); triangle: (N,) int64 (-1 = miss);
-            normals: (N, 3) float32 geometric normals of the hit triangles.
+            t: (N,) float32 hit distance (inf = miss); triangle: (N,) int64 scene triangle (-1 =
+            miss); normals: (N, 3) float32 geometric normals of the hit triangles.
         """
         d = np.asarray(directions, np.float32).reshape(-1, 3)
         rays = np.empty((len(d), 6), np.float32)
         rays[:, :3] = origins
         rays[:, 3:] = d
         out = self.rc.cast_rays(self._o3d.core.Tensor.from_numpy(rays), nthreads=self.config.threads)
-        return out["t_hit"].numpy(), out["primitive_ids"].numpy().view(np.int32).astype(np.int64), out["primitive_normals"].numpy()
+        tri = np.take(self._parent, out["primitive_ids"].numpy().view(np.int32)).astype(np.int64)
+        return out["t_hit"].numpy(), tri, out["primitive_normals"].numpy()
 
     def render(self, T_world_cam: np.ndarray, intr: Intrinsics, shading: bool | None = None,
                shadows: bool | None = None) -> RenderOutput:
@@ -202,72 +268,61 @@ class Renderer:
             The depth, colour and label images.
         """
         T = np.asarray(T_world_cam, np.float64)
-        R = T[:3, :3].astype(np.float32)
         origin = T[:3, 3].astype(np.float32)
-        dcam = self.rays_for(intr)
-        n = len(dcam)
-        dirs = dcam @ R.T
-        rays = np.empty((n, 6), np.float32)
+        dirs = rotate_rays(self.rays_for(intr), T[:3, :3])
+        rays = np.empty((len(dirs), 6), np.float32)
         rays[:, :3] = origin
         rays[:, 3:] = dirs
         out = self.rc.cast_rays(self._o3d.core.Tensor.from_numpy(rays), nthreads=self.config.threads)
         t = out["t_hit"].numpy()
         # INVALID_ID (0xFFFFFFFF) viewed as int32 is -1: it indexes the trailing "no hit" row of
         # every per-triangle table, so misses need no masking.
-        tri = out["primitive_ids"].numpy().view(np.int32)
+        rtri = out["primitive_ids"].numpy().view(np.int32)
         depth = np.where(np.isfinite(t), t, np.float32(0))
         h, w = intr.height, intr.width
-        inst = np.take(self.tri_instance, tri)
-        cls = np.take(self.tri_class, tri)
+        inst = np.take(self.tri_instance, rtri)
+        cls = np.take(self.tri_class, rtri)
         rgb = None
         if shading if shading is not None else self.config.shading:
-            rgb = self._shade(origin, dirs, depth, tri, out["primitive_normals"].numpy(),
-                              self.config.shadows if shadows is None else shadows).reshape(h, w, 3)
+            use_shadows = self.scene.lighting.shadows if (shadows if shadows is not None else self.config.shadows) is None \
+                else (shadows if shadows is not None else self.config.shadows)
+            rgb = self._shade(origin, dirs, depth, rtri, out["primitive_uvs"].numpy(), out["primitive_normals"].numpy(),
+                              bool(use_shadows)).reshape(h, w, 3)
+        tri = np.take(self._parent, rtri)
         return RenderOutput(depth.reshape(h, w), rgb, inst.reshape(h, w), cls.reshape(h, w), tri.reshape(h, w))
 
     # ------------------------------------------------------------------ shading
-    def _shade(self, origin: np.ndarray, d: np.ndarray, t: np.ndarray, tri: np.ndarray,
-               nrm: np.ndarray, shadows: bool | None) -> np.ndarray:
-        """(N, 3) uint8 colours of all pixels (misses are black: the sentinel material is black)."""
-        lit = self.scene.lighting
-        if shadows is None:
-            shadows = lit.shadows
+    @staticmethod
+    def _interp(table: np.ndarray, rtri: np.ndarray, uv: np.ndarray) -> np.ndarray:
+        """(N, 3) per-pixel value from a per-vertex table and barycentric (u, v)."""
+        v = np.take(table, rtri, axis=0)
+        out = v[:, 0:3] + v[:, 3:6] * uv[:, 0:1]
+        out += v[:, 6:9] * uv[:, 1:2]
+        return out
+
+    def _shade(self, origin: np.ndarray, d: np.ndarray, t: np.ndarray, rtri: np.ndarray, uv: np.ndarray,
+               nrm: np.ndarray, shadows: bool) -> np.ndarray:
+        """(N, 3) uint8 colours of all pixels (misses are black: the sentinel rows are zero)."""
         p = d * t[:, None]
         p += origin
-        # Geometric normals come in either winding: sgn makes every cosine camera-facing.
-        sgn = np.where(np.einsum("ij,ij->i", nrm, d) > 0, np.float32(-1), np.float32(1))
-        mat = np.take(self.tri_material, tri)
-        axis = np.take(self.tri_axis, tri)
+        mat = np.take(self.tri_material, rtri)
+        axis = np.take(self.tri_axis, rtri)
         pa = np.where(axis == 0, p[:, 1], p[:, 0])
         pb = np.where(axis == 2, p[:, 1], p[:, 2])
         alb = albedo(self.materials, mat, pa, pb, p[:, 2])
-        # Each triangle takes its light from the lamp of the room it faces (precomputed).
-        L = np.take(self.tri_light_pos, tri, axis=0)
-        L -= p
-        dist2 = np.einsum("ij,ij->i", L, L)
-        dist2 += np.float32(1e-6)
-        S = np.empty((len(t), 3), np.float32)
-        # Lambert with a smooth fall-off: I * cos / (1 + d^2 / f^2).
-        lamp = np.einsum("ij,ij->i", nrm, L)
-        lamp *= sgn
-        np.maximum(lamp, 0, out=lamp)
-        lamp /= np.sqrt(dist2) * (np.float32(1.0) + dist2 * self._inv_f2)
         if shadows:
+            L = np.take(self.tri_light_pos, rtri, axis=0)
+            L -= p
+            sgn = np.where(np.einsum("ij,ij->i", nrm, d) > 0, np.float32(-2e-3), np.float32(2e-3))
             srays = np.empty((len(t), 6), np.float32)
-            srays[:, :3] = p + nrm * (sgn * np.float32(2e-3))[:, None]
+            srays[:, :3] = p + nrm * sgn[:, None]
             srays[:, 3:] = L
             occ = self.rc.test_occlusions(self._o3d.core.Tensor.from_numpy(srays), tnear=0.0, tfar=0.995,
                                           nthreads=self.config.threads).numpy()
-            lamp[occ] = 0
-        S[:, 1] = lamp
-        sun = nrm @ self._sun_dir
-        sun *= sgn
-        S[:, 2] = np.maximum(sun, 0)
-        S[:, 0] = np.float32(0.85) + np.float32(0.15) * sgn * nrm[:, 2]
-        irr = S @ self._light_colors
-        emis = np.take(self.materials.emissive, mat)
-        if emis.any():
-            irr[emis] = self._emissive_irr
+            irr = self._interp(self._irr_rest, rtri, uv)
+            irr += self._interp(self._irr_lamp, rtri, uv) * (~occ)[:, None]
+        else:
+            irr = self._interp(self._irr_all, rtri, uv)
         alb *= irr
         np.clip(alb, 0, 4095, out=alb)
         return np.take(self._lut, alb.astype(np.int16))

@@ -1,0 +1,128 @@
+"""Benchmark: Look Around environment steps/s, with and without the per-view detection cache.
+
+Workload: the macro-action environment (``ExploreEnv``) in one source-style apartment
+(``source:3``), random goals (uniform actions in the observation window, fixed seed), several
+300-step episodes with random start poses; the same seeds for every variant. One thread.
+Variants:
+
+- ``gt-noisy``: the stand-in detector (ground-truth masks + view-dependent class noise); depth-only
+  rendering at 128x96 (the training setting);
+- ``compact``: the compact MobileNetV3 Mask R-CNN on 128x96 colour frames (upscaled to its
+  320x240 input). Its weights are ``data_samples/detector/compact_source.pt`` when present,
+  otherwise random (same architecture and cost: timing only).
+
+Each variant runs with the cache off and on (``cache_xy_m`` 0.1 m, ``cache_yaw_deg`` 10); the
+report gives steps/s, the cache hit rate, the detector runs and where the time goes.
+
+Run: ``.venv/bin/python benchmarks/bench_explore.py [--episodes 3] [--compact-episodes 2]``
+Writes ``benchmarks/results/explore.json`` and ``benchmarks/results/explore.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import sys
+import time
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from lookaround_cli.policy.config import DetectorConfig, ExplorerConfig, SensorConfig  # noqa: E402
+from lookaround_cli.policy.detectors import CheckpointDetections  # noqa: E402
+from lookaround_cli.policy.env import ExploreEnv  # noqa: E402
+from lookaround_cli.policy.scenes import parse_scenes  # noqa: E402
+
+CHECKPOINT = ROOT / "data_samples" / "detector" / "compact_source.pt"
+
+
+def _compact_detector():
+    from lookaround_cli.detection.class_map import ClassMap
+    from lookaround_cli.detection.config import InferenceConfig, compact_config
+    from lookaround_cli.detection.inference import Detector, DetectorInfo
+    from lookaround_cli.detection.models import build_detector
+
+    if CHECKPOINT.is_file():
+        det = Detector.from_weights(CHECKPOINT, config=InferenceConfig(batch_size=1, threads=1, device="cpu"))
+        return CheckpointDetections.from_detector(det, "compact_source"), "compact_source.pt"
+    cfg = compact_config()
+    torch.manual_seed(0)
+    det = Detector(build_detector(cfg).eval(), DetectorInfo(cfg, ClassMap.from_names(cfg.class_names, cfg.class_names), "0" * 64, "random"),
+                   InferenceConfig(batch_size=1, threads=1, precision="fp32", score_thresh=0.05, device="cpu"))
+    return CheckpointDetections.from_detector(det, "compact-random"), "random weights (timing only)"
+
+
+def run_variant(scene: str, detector: str, cache: bool, episodes: int, seed: int) -> dict:
+    cfg = ExplorerConfig(detector=DetectorConfig(spec="gt-noisy" if detector == "gt-noisy" else "checkpoint", cache=cache))
+    sensor = SensorConfig(seed=seed, color=detector != "gt-noisy")
+    env = ExploreEnv(parse_scenes([scene]), cfg, sensor, scene_cache_dir=str(ROOT / "benchmarks" / "_work" / "explore" / "scenes"))
+    weights = "stand-in"
+    if detector != "gt-noisy":
+        src, weights = _compact_detector()
+        env._shared_detector = src  # reuse one loaded detector for the scene
+        env.config = replace(env.config, detector=replace(env.config.detector, spec=str(CHECKPOINT)))
+    rng = np.random.default_rng(seed)
+    frames, macro = 0, 0
+    t0 = time.perf_counter()
+    for e in range(episodes):
+        env.reset(seed=seed if e == 0 else None)
+        done = False
+        while not done:
+            _, _, term, trunc, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+            frames += info["frames"]
+            macro += 1
+            done = term or trunc
+    wall = time.perf_counter() - t0
+    t = env.explorer.timing.to_dict()
+    cs = env.cache_stats()
+    return {"detector": detector, "weights": weights, "cache": cache, "episodes": episodes, "steps": frames, "goals": macro,
+            "wall_s": round(wall, 2), "steps_per_s": round(frames / wall, 2), "goals_per_s": round(macro / wall, 3),
+            "detector_runs": int(t["detector_runs"]), "cache_hit_rate": round(cs["hit_rate"], 3),
+            "time_split_s": {k: round(v, 2) for k, v in t.items() if k.endswith("_s")}}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--scene", default="source:3")
+    ap.add_argument("--episodes", type=int, default=3)
+    ap.add_argument("--compact-episodes", type=int, default=2)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--skip-compact", action="store_true")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    rows = []
+    for det, n in (("gt-noisy", args.episodes), ("compact", args.compact_episodes)):
+        if det == "compact" and args.skip_compact:
+            continue
+        for cache in (False, True):
+            r = run_variant(args.scene, det, cache, n, args.seed)
+            print(json.dumps(r))
+            rows.append(r)
+    out = {"benchmark": "explore env steps/s", "scene": args.scene, "sensor": "128x96", "replan_every": 3,
+           "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(), "torch_threads": 1,
+                       "note": "2 cores shared with other jobs: absolute numbers are noisy, ratios less so"},
+           "command": "python benchmarks/bench_explore.py " + " ".join(sys.argv[1:]), "results": rows}
+    res = ROOT / "benchmarks" / "results"
+    res.mkdir(parents=True, exist_ok=True)
+    (res / "explore.json").write_text(json.dumps(out, indent=2) + "\n")
+    lines = ["# Look Around environment throughput", "", f"Scene `{args.scene}`, 128x96 frames, random goals, 300-step episodes, "
+             "one thread, same seeds for every row. `python benchmarks/bench_explore.py`.", "",
+             "| detector | cache | episodes | steps/s | goals/s | detector runs / steps | cache hit rate | sensor s | detect s | maps s | plan s |",
+             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+    for r in rows:
+        ts = r["time_split_s"]
+        lines.append(f"| {r['detector']} ({r['weights']}) | {'on' if r['cache'] else 'off'} | {r['episodes']} | {r['steps_per_s']:.1f} | "
+                     f"{r['goals_per_s']:.2f} | {r['detector_runs']} / {r['steps'] + r['episodes']} | {r['cache_hit_rate']:.2f} | "
+                     f"{ts['sensor_s']:.1f} | {ts['detect_s']:.1f} | {ts['maps_s']:.1f} | {ts['plan_s']:.1f} |")
+    (res / "explore.md").write_text("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
