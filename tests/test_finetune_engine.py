@@ -109,3 +109,19 @@ def test_best_val_rule(setup):
     vals = [h["val_map50"] for h in res.history]
     assert res.selection["rule"] == "best-val" and res.selection["epoch"] == int(max(range(2), key=lambda i: (vals[i], -i)))
     assert (root / "v" / "best.pt").is_file()
+
+
+def test_config_keys_and_validation(tmp_path):
+    from lookaround_cli.config_file import load_config_file
+
+    p = tmp_path / "c.toml"
+    p.write_text('[finetune]\noptimizer = "adamw"\nlr = 5e-4\nbrightness = 0.5\nuse-triplet = false\n')
+    cfg = TrainConfig().with_flat(load_config_file(p, "finetune"))
+    assert cfg.optimizer == "adamw" and cfg.lr == 5e-4 and cfg.augment.brightness == 0.5 and not cfg.losses.use_triplet
+    assert cfg.losses.soft_alpha == 0.7 and cfg.momentum == 0.9 and cfg.epochs == 10 and cfg.batch_size == 16
+    with pytest.raises(InputError, match="unknown option"):
+        TrainConfig().with_flat({"learning_rate": 1})
+    with pytest.raises(InputError, match="optimizer"):
+        TrainConfig(optimizer="adam").validate()
+    with pytest.raises(InputError, match="soft_alpha"):
+        TrainConfig(losses=LossConfig(soft_alpha=1.5)).validate()

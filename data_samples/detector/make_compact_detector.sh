@@ -6,7 +6,7 @@
 # Usage: bash data_samples/detector/make_compact_detector.sh [WORK_DIR]
 set -euo pipefail
 PY=${PY:-.venv/bin/python}
-W=${1:-benchmarks/_work/compact}
+W=${1:-/tmp/lookaround-compact-detector}
 L="$PY -m lookaround_cli"
 HERE=$(dirname "$0")
 mkdir -p "$W"
