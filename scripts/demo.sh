@@ -22,5 +22,5 @@ $L label "$OUT/dataset" --detections gt-noisy:0 --method reconciliation --out "$
 $L label "$OUT/dataset" --detections gt-noisy:0 --method self-training --out "$OUT/labels/self-training.json" --overwrite --no-artefacts
 
 echo
-echo "Pictures: $OUT/labels/ (side-by-side detections vs pseudo-labels, top-down disagreement and"
-echo "occupancy maps, PLY voxel maps), data_samples/pictures/ (rendered frames, top-down maps)."
+echo "Pictures: $OUT/labels/reconciliation_maps/ (side-by-side detections vs pseudo-labels, top-down"
+echo "disagreement and occupancy maps, PLY voxel maps), data_samples/pictures/ (rendered frames, top-down maps)."
