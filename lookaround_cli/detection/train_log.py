@@ -81,51 +81,80 @@ class MetricsLog:
             f.write(json.dumps(rec) + "\n")
 
     def plot(self, path: Path | None = None) -> Path | None:
-        """Loss curves (each term, smoothed) against optimiser steps, plus validation mAP@50 if any."""
+        """Write the loss-curve PNG (see :func:`plot_metrics`); nothing on non-zero ranks."""
         if not self.enabled:
             return None
-        steps = self.read(self.steps_path)
-        if not steps:
-            return None
-        import io
+        return plot_metrics(self.out, path)
 
-        import matplotlib
 
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-        import numpy as np
+def _smooth(y: "Any", win: int) -> "Any":
+    """Moving average that does not sag at the ends (averages over the samples present)."""
+    import numpy as np
 
-        epochs = self.read(self.epochs_path)
-        has_val = any(e.get("val_map50") is not None for e in epochs)
-        fig, axes = plt.subplots(1, 2 if has_val else 1, figsize=(11 if has_val else 7, 4), squeeze=False)
-        ax = axes[0, 0]
-        x = np.array([r["step"] for r in steps])
-        win = max(1, len(steps) // 50)
-        for key in ("loss_total", "loss_classifier", "loss_box_reg", "loss_mask", "loss_objectness",
-                    "loss_rpn_box_reg", "loss_triplet", "loss_cls_soft"):
-            y = np.array([np.nan if r.get(key) is None else r[key] for r in steps], float)
-            if np.all(np.isnan(y)):
-                continue
-            if win > 1:
-                y = np.convolve(np.nan_to_num(y), np.ones(win) / win, mode="same")
-            ax.plot(x, y, lw=2 if key == "loss_total" else 1, label=key)
-        ax.set_xlabel("optimiser step")
-        ax.set_ylabel("loss")
-        ax.set_yscale("log")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=7)
-        ax.set_title("training losses")
-        if has_val:
-            ax2 = axes[0, 1]
-            ev = [(e["epoch"] + 1, e["val_map50"]) for e in epochs if e.get("val_map50") is not None]
-            ax2.plot([a for a, _ in ev], [100 * b for _, b in ev], "o-")
-            ax2.set_xlabel("epoch")
-            ax2.set_ylabel("validation mAP@50 (%)")
-            ax2.grid(alpha=0.3)
-            ax2.set_title("validation")
-        path = Path(path) if path else self.out / "loss_curve.png"
-        buf = io.BytesIO()
-        fig.savefig(buf, format="png", dpi=100, bbox_inches="tight")
-        plt.close(fig)
-        write_bytes_atomic(path, buf.getvalue())
-        return path
+    if win <= 1:
+        return y
+    ok = ~np.isnan(y)
+    k = np.ones(win)
+    num = np.convolve(np.where(ok, y, 0.0), k, mode="same")
+    den = np.convolve(ok.astype(float), k, mode="same")
+    return np.where(den > 0, num / np.maximum(den, 1e-12), np.nan)
+
+
+def plot_metrics(out_dir: Path | str, path: Path | str | None = None) -> Path | None:
+    """Loss curves (each term, smoothed) against optimiser steps, plus validation mAP@50 if any,
+    from ``out_dir/metrics.jsonl`` and ``epochs.jsonl``; written to ``path`` (default
+    ``out_dir/loss_curve.png``). Returns the path, or None when there are no steps yet."""
+    out = Path(out_dir)
+    steps = MetricsLog.read(out / "metrics.jsonl")
+    if not steps:
+        return None
+    import io
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+    from matplotlib.ticker import MaxNLocator
+
+    epochs = MetricsLog.read(out / "epochs.jsonl")
+    has_val = any(e.get("val_map50") is not None for e in epochs)
+    fig, axes = plt.subplots(1, 2 if has_val else 1, figsize=(11 if has_val else 7, 4), squeeze=False)
+    ax = axes[0, 0]
+    x = np.array([r["step"] for r in steps])
+    win = max(1, len(steps) // 50)
+
+    def series(key: str) -> "Any":
+        return np.array([np.nan if r.get(key) is None else r[key] for r in steps], float)
+
+    hard, soft = series("loss_cls_hard"), series("loss_cls_soft")
+    soft_differs = bool(np.nanmax(np.abs(hard - soft) / np.maximum(np.abs(hard), 1e-6)) > 1e-4) if not np.all(np.isnan(soft)) else False
+    for key in ("loss_total", "loss_classifier", "loss_box_reg", "loss_mask", "loss_objectness",
+                "loss_rpn_box_reg", "loss_triplet", "loss_cls_hard", "loss_cls_soft"):
+        if key in ("loss_cls_hard", "loss_cls_soft") and not soft_differs:
+            continue
+        y = series(key)
+        if np.all(np.isnan(y)):
+            continue
+        ax.plot(x, _smooth(y, win), lw=2 if key == "loss_total" else 1, label=key)
+    ax.set_xlabel("optimiser step")
+    ax.set_ylabel(f"loss (moving average of {win} steps)" if win > 1 else "loss")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title("training losses")
+    if has_val:
+        ax2 = axes[0, 1]
+        ev = [(e["epoch"] + 1, e["val_map50"]) for e in epochs if e.get("val_map50") is not None]
+        ax2.plot([a for a, _ in ev], [100 * b for _, b in ev], "o-")
+        ax2.xaxis.set_major_locator(MaxNLocator(integer=True))
+        ax2.set_xlabel("epoch")
+        ax2.set_ylabel("validation mAP@50 (%)")
+        ax2.grid(alpha=0.3)
+        ax2.set_title("validation")
+    path = Path(path) if path else out / "loss_curve.png"
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100, bbox_inches="tight")
+    plt.close(fig)
+    write_bytes_atomic(path, buf.getvalue())
+    return path
