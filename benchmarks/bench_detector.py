@@ -10,8 +10,9 @@ Usage::
 
     python benchmarks/bench_detector.py --data DATASET [--weights CKPT] [--archs compact,r50]
 
-``DATASET`` needs ground truth with ``instance_id`` (e.g. ``lookaround sim testset``); soft targets
-are synthesised from it (0.7 on the true class). Results go to ``benchmarks/results/bench_detector.{json,md}``.
+``DATASET`` needs ground truth with ``instance_id`` (e.g. ``lookaround sim testset``; the committed
+results use ``test-source-60`` made by ``data_samples/detector/make_compact_detector.sh``); soft
+targets are synthesised from it (0.7 on the true class). Results go to ``benchmarks/results/bench_detector.{json,md}``.
 """
 
 from __future__ import annotations
@@ -75,6 +76,7 @@ def bench_finetune(ds: Dataset, arch: str, weights: str | None, steps: int, micr
     state = {k: v.clone() for k, v in model.state_dict().items()}
     params = [p for p in model.parameters() if p.requires_grad]
     times: dict[str, list[float]] = {"full": [], "plain": []}
+    cpu: dict[str, list[float]] = {"full": [], "plain": []}
     anchors = []
     for r in range(rounds):
         for name, lc in (("full", full), ("plain", plain)) if r % 2 == 0 else (("plain", plain), ("full", full)):
@@ -84,20 +86,24 @@ def bench_finetune(ds: Dataset, arch: str, weights: str | None, steps: int, micr
             for j, (imgs, tg) in enumerate(batches):
                 tg = [{k: v for k, v in t.items() if k != "image_index"} for t in tg]
                 torch.manual_seed(j)
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 losses = model(imgs, tg)
                 sum(losses.values()).backward()
                 opt.step()
                 opt.zero_grad(set_to_none=True)
-                dt = time.perf_counter() - t0
+                dt, dc = time.perf_counter() - t0, time.process_time() - c0
                 if j > 0:  # first batch: warm-up
                     times[name].append(dt)
+                    cpu[name].append(dc)
                 if name == "full":
                     anchors.append(model.roi_heads.last_terms.get("triplet_anchors", 0))
     ips = {k: micro * len(v) / sum(v) for k, v in times.items()}
+    cps = {k: micro * len(v) / sum(v) for k, v in cpu.items()}
     return {"arch": arch, "micro_batch": micro, "steps_per_round": steps, "rounds": rounds,
             "images_per_s_full": round(ips["full"], 3), "images_per_s_plain": round(ips["plain"], 3),
             "overhead_pct": round(100 * (ips["plain"] / ips["full"] - 1), 2),
+            "images_per_cpu_s_full": round(cps["full"], 3), "images_per_cpu_s_plain": round(cps["plain"], 3),
+            "overhead_cpu_pct": round(100 * (cps["plain"] / cps["full"] - 1), 2),
             "median_step_s_full": round(float(np.median(times["full"])), 4),
             "median_step_s_plain": round(float(np.median(times["plain"])), 4),
             "mean_triplet_anchors": round(float(np.mean(anchors)), 1)}
@@ -142,14 +148,15 @@ def bench_detect(ds: Dataset, arch: str, weights: str | None, frames: int, batch
             det = Detector(build_detector(cfg), DetectorInfo(cfg, ClassMap.from_names(cfg.class_names, cfg.class_names), "", "random"),
                            InferenceConfig(batch_size=batch, precision=precision, channels_last=cl, device="cpu"))
         det(images[:batch])  # warm-up
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         out = []
         for b in range(0, frames, batch):
             out.extend(det(images[b:b + batch]))
-        dt = time.perf_counter() - t0
+        dt, dc = time.perf_counter() - t0, time.process_time() - c0
         key = f"{precision}{'+channels_last' if cl else ''}"
         outputs[key] = out
-        row = {"config": key, "frames_per_s": round(frames / dt, 3), "detections": int(sum(len(o) for o in out)),
+        row = {"config": key, "frames_per_s": round(frames / dt, 3), "frames_per_cpu_s": round(frames / dc, 3),
+               "detections": int(sum(len(o) for o in out)),
                "map50": None, "agree_with_fp32": None, "max_score_diff": None}
         if weights:  # accuracy means something only for trained weights
             res = evaluate_boxes(gt_sub, frames_to_results(out, ids, det.info.class_map.task_names, gt_sub))
@@ -194,23 +201,31 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_detector.json").write_text(json.dumps(res, indent=2) + "\n")
     lines = ["# Detector benchmarks", "", f"Command: `python benchmarks/bench_detector.py --data {a.data}"
-             f"{' --weights ' + a.weights if a.weights else ''} --archs {a.archs} --detect-archs {a.detect_archs}`", "",
+             f"{' --weights ' + a.weights if a.weights else ''} --archs {a.archs} --detect-archs {a.detect_archs} "
+             f"--steps {a.steps} --rounds {a.rounds} --threads {a.threads}`", "",
+             "Agreement: fraction of the fp32 detections scoring >= 0.3 that the other configuration also returns "
+             "(same label, IoU >= 0.9); max score diff over those. R50 detect runs with random weights (100 "
+             "detections per frame, so mask pasting weighs more than with a trained model).", "",
              f"Machine: {res['machine']}", "", "## Fine-tuning step (forward + backward + SGD step)", "",
-             "| arch | micro-batch | images/s, all losses | images/s, plain Mask R-CNN | extra cost | triplet anchors / step |",
-             "|---|---:|---:|---:|---:|---:|"]
+             "Wall-clock rates suffer from other processes on a shared machine; rates per CPU-second "
+             "(one torch thread) measure the work itself.", "",
+             "| arch | micro-batch | images/s, all losses | images/s, plain Mask R-CNN | extra cost (wall) | "
+             "images/CPU-s, all | images/CPU-s, plain | extra cost (CPU) | triplet anchors / step |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in res["finetune"]:
         lines.append(f"| {r['arch']} | {r['micro_batch']} | {r['images_per_s_full']} | {r['images_per_s_plain']} | "
-                     f"{r['overhead_pct']} % | {r['mean_triplet_anchors']} |")
+                     f"{r['overhead_pct']} % | {r['images_per_cpu_s_full']} | {r['images_per_cpu_s_plain']} | "
+                     f"{r['overhead_cpu_pct']} % | {r['mean_triplet_anchors']} |")
     def fmt(x, pct=False):
         return "n/a" if x is None else (f"{100 * x:.2f}" if pct else f"{x}")
 
     for d in res["detect"]:
         lines += ["", f"## detect ({d['arch']}, {'weights ' + d['weights'] if d['weights'] else 'random weights'}, "
                   f"{d['frames']} frames of 320x240, batch {d['batch']})", "",
-                  "| config | frames/s | mAP@50 vs GT | detections | agreement with fp32 (%) | max score diff |",
-                  "|---|---:|---:|---:|---:|---:|"]
+                  "| config | frames/s | frames/CPU-s | mAP@50 vs GT | detections | agreement with fp32 (%) | max score diff |",
+                  "|---|---:|---:|---:|---:|---:|---:|"]
         for r in d["rows"]:
-            lines.append(f"| {r['config']} | {r['frames_per_s']} | {fmt(r['map50'], True)} | {r['detections']} | "
+            lines.append(f"| {r['config']} | {r['frames_per_s']} | {r['frames_per_cpu_s']} | {fmt(r['map50'], True)} | {r['detections']} | "
                          f"{fmt(r['agree_with_fp32'], True)} | {fmt(r['max_score_diff'])} |")
     lines.append("")
     (out / "bench_detector.md").write_text("\n".join(lines))

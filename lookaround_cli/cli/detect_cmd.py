@@ -51,7 +51,7 @@ def detect(
     class_names: Optional[str] = typer.Option(None, "--class-names", help="Class names of a plain non-COCO state_dict, comma-separated, label order."),
     batch_size: int = typer.Option(2, "--batch-size", "-b", min=1, help="Images per forward pass."),
     device: str = typer.Option("auto", "--device", help="auto (CUDA when present), cpu, cuda, cuda:N."),
-    precision: str = typer.Option("auto", "--precision", help="auto (bf16 + channels_last on CPUs with native bf16), fp32, bf16."),
+    precision: str = typer.Option("auto", "--precision", help="auto (bf16 on CPUs with native bf16, + channels_last for ResNet50; fp32 elsewhere), fp32, bf16."),
     score_thresh: Optional[float] = typer.Option(None, "--score-thresh", help="Drop detections below this score (default: the model's, 0.05)."),
     min_size: Optional[int] = typer.Option(None, "--min-size", help="Model input shorter side (px); default: the checkpoint's."),
     max_size: Optional[int] = typer.Option(None, "--max-size", help="Model input longer-side limit (px)."),

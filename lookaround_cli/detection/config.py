@@ -158,11 +158,11 @@ class InferenceConfig:
     Attributes:
         batch_size: images per forward pass.
         device: ``"auto"`` (CUDA when present, else CPU), ``"cpu"``, ``"cuda"`` or ``"cuda:N"``.
-        precision: ``"auto"``, ``"fp32"`` or ``"bf16"``. ``auto`` is bf16 autocast +
-            channels_last on CPUs with native bf16 (AVX512-BF16/AMX), where it is faster and gives
-            the same detections within noise (see benchmarks/results/bench_detector.md), fp32
-            elsewhere and on CUDA.
-        channels_last: use channels_last memory format (``None``: with bf16 on CPU).
+        precision: ``"auto"``, ``"fp32"`` or ``"bf16"``. ``auto`` is bf16 autocast on CPUs with
+            native bf16 (AVX512-BF16/AMX), where it is faster and gives the same detections within
+            noise (benchmarks/results/bench_detector.md), fp32 elsewhere and on CUDA.
+        channels_last: use channels_last memory format (``None``: with bf16 on the CPU for the
+            ResNet50 models, where it helps; not for the compact MobileNet, where it does not).
         mask_threshold: mask probability threshold (torchvision convention: 0.5).
         score_thresh: override of the model's ``box_score_thresh`` (None: keep it).
         chunk_size: frames per cache chunk file (resumption granularity).

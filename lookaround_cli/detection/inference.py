@@ -46,11 +46,16 @@ def resolve_device(name: str) -> torch.device:
     return dev
 
 
-def resolve_precision(precision: str, device: torch.device, channels_last: bool | None = None) -> tuple[bool, bool]:
+def resolve_precision(precision: str, device: torch.device, channels_last: bool | None = None,
+                      arch: str = "maskrcnn_resnet50_fpn") -> tuple[bool, bool]:
     """``(bf16_autocast, channels_last)`` for a precision setting on a device.
 
-    ``auto``: bf16 + channels_last on CPUs with native bf16 (2-3x faster there, same detections
-    within noise: benchmarks/results/bench_detector.md); fp32 on other CPUs and on CUDA.
+    ``auto`` (measured in benchmarks/results/bench_detector.md): bf16 autocast on CPUs with native
+    bf16 (AVX512-BF16/AMX), fp32 on other CPUs and on CUDA. channels_last (when not given) goes with
+    bf16 on the CPU for the ResNet50 models only: it doubles their bf16 speed (0.51 -> 0.79
+    frames/s, 2.2x fp32) but slows the depthwise MobileNet down (12.4 -> 11.8 frames/s; bf16
+    alone is 1.16x fp32 there). bf16 detections match fp32 ones (96.6 % of those scoring >= 0.3
+    at IoU >= 0.9 with the same label, scores within 0.03, mAP@50 42.7 vs 42.1).
     """
     if precision not in ("auto", "fp32", "bf16"):
         raise InputError(f"--precision must be auto, fp32 or bf16, got {precision!r}")
@@ -58,7 +63,10 @@ def resolve_precision(precision: str, device: torch.device, channels_last: bool 
         bf16 = device.type == "cpu" and cpu_has_native_bf16()
     else:
         bf16 = precision == "bf16"
-    cl = (bf16 and device.type == "cpu") if channels_last is None else bool(channels_last)
+    if channels_last is None:
+        cl = bf16 and device.type == "cpu" and arch != "maskrcnn_mobilenet_v3_fpn"
+    else:
+        cl = bool(channels_last)
     return bf16, cl
 
 
@@ -117,7 +125,8 @@ class Detector:
         self.info = info
         self.config = config
         self.device = resolve_device(config.device)
-        self.bf16, self.channels_last = resolve_precision(config.precision, self.device, config.channels_last)
+        self.bf16, self.channels_last = resolve_precision(config.precision, self.device, config.channels_last,
+                                                          info.model_config.arch)
         if config.threads:
             torch.set_num_threads(int(config.threads))
         if config.score_thresh is not None:
