@@ -64,48 +64,53 @@ def make_model(arch: str, weights: str | None, losses: LossConfig):
     return build_detector(default_config(arch, min_size=240, max_size=320), losses)
 
 
-def bench_finetune(ds: Dataset, arch: str, weights: str | None, steps: int, micro: int, rounds: int) -> dict:
+def bench_finetune(ds: Dataset, arch: str, weights: str | None, steps: int, micro: int, reps: int) -> dict:
+    """Per micro-batch, the fastest of ``reps`` timings of one step with each loss set.
+
+    Every timed step starts from the same weights and optimiser state (restored before it), so both
+    loss sets do exactly the same work apart from the extra terms; the minimum over repeats removes
+    the delays other processes cause on a shared machine, and the two sets are timed alternately.
+    """
     with tempfile.TemporaryDirectory() as tmp:
         labels = soft_labels(ds, Path(tmp) / "soft.json")
         data = LabelledFrames([LabelSource(ds.root, labels)], default_config(arch).class_names)
         sampler = InstanceGroupBatchSampler(data.instances(), micro, seed=0)
-        batches = [collate([data[i] for i in b]) for b in list(sampler)[:steps + 1]]
+        batches = [collate([data[i] for i in b]) for b in list(sampler)[:steps]]
     full = LossConfig()
     plain = LossConfig(use_soft=False, use_triplet=False)
     model = make_model(arch, weights, full).train()
     state = {k: v.clone() for k, v in model.state_dict().items()}
     params = [p for p in model.parameters() if p.requires_grad]
-    times: dict[str, list[float]] = {"full": [], "plain": []}
-    cpu: dict[str, list[float]] = {"full": [], "plain": []}
+    best: dict[str, list[float]] = {"full": [float("inf")] * len(batches), "plain": [float("inf")] * len(batches)}
     anchors = []
-    for r in range(rounds):
-        for name, lc in (("full", full), ("plain", plain)) if r % 2 == 0 else (("plain", plain), ("full", full)):
-            model.load_state_dict(state)
-            model.roi_heads.loss_config = lc
-            opt = torch.optim.SGD(params, lr=1e-4, momentum=0.9, weight_decay=1e-5)
-            for j, (imgs, tg) in enumerate(batches):
-                tg = [{k: v for k, v in t.items() if k != "image_index"} for t in tg]
-                torch.manual_seed(j)
-                t0, c0 = time.perf_counter(), time.process_time()
-                losses = model(imgs, tg)
-                sum(losses.values()).backward()
-                opt.step()
-                opt.zero_grad(set_to_none=True)
-                dt, dc = time.perf_counter() - t0, time.process_time() - c0
-                if j > 0:  # first batch: warm-up
-                    times[name].append(dt)
-                    cpu[name].append(dc)
-                if name == "full":
+
+    def one_step(lc: LossConfig, imgs, tg, j: int) -> float:
+        model.load_state_dict(state)
+        model.roi_heads.loss_config = lc
+        opt = torch.optim.SGD(params, lr=1e-4, momentum=0.9, weight_decay=1e-5)
+        torch.manual_seed(j)
+        t0 = time.perf_counter()
+        losses = model(imgs, tg)
+        sum(losses.values()).backward()
+        opt.step()
+        opt.zero_grad(set_to_none=True)
+        return time.perf_counter() - t0
+
+    imgs0, tg0 = batches[0]
+    one_step(full, imgs0, [{k: v for k, v in t.items() if k != "image_index"} for t in tg0], 0)  # warm-up
+    for r in range(reps):
+        for j, (imgs, tg) in enumerate(batches):
+            tg = [{k: v for k, v in t.items() if k != "image_index"} for t in tg]
+            order = (("full", full), ("plain", plain)) if (r + j) % 2 == 0 else (("plain", plain), ("full", full))
+            for name, lc in order:
+                best[name][j] = min(best[name][j], one_step(lc, imgs, tg, j))
+                if name == "full" and r == 0:
                     anchors.append(model.roi_heads.last_terms.get("triplet_anchors", 0))
-    ips = {k: micro * len(v) / sum(v) for k, v in times.items()}
-    cps = {k: micro * len(v) / sum(v) for k, v in cpu.items()}
-    return {"arch": arch, "micro_batch": micro, "steps_per_round": steps, "rounds": rounds,
+    ips = {k: micro * len(v) / sum(v) for k, v in best.items()}
+    return {"arch": arch, "micro_batch": micro, "batches": len(batches), "repeats": reps,
             "images_per_s_full": round(ips["full"], 3), "images_per_s_plain": round(ips["plain"], 3),
             "overhead_pct": round(100 * (ips["plain"] / ips["full"] - 1), 2),
-            "images_per_cpu_s_full": round(cps["full"], 3), "images_per_cpu_s_plain": round(cps["plain"], 3),
-            "overhead_cpu_pct": round(100 * (cps["plain"] / cps["full"] - 1), 2),
-            "median_step_s_full": round(float(np.median(times["full"])), 4),
-            "median_step_s_plain": round(float(np.median(times["plain"])), 4),
+            "step_s_full": [round(t, 3) for t in best["full"]], "step_s_plain": [round(t, 3) for t in best["plain"]],
             "mean_triplet_anchors": round(float(np.mean(anchors)), 1)}
 
 
@@ -131,7 +136,7 @@ def _match(a, b) -> tuple[float, float]:
     return (hit / tot if tot else 1.0), worst
 
 
-def bench_detect(ds: Dataset, arch: str, weights: str | None, frames: int, batch: int) -> dict:
+def bench_detect(ds: Dataset, arch: str, weights: str | None, frames: int, batch: int, reps: int) -> dict:
     images = [ds.load_rgb(i) for i in range(frames)]
     gt = json.loads(ds.annotation_path().read_text())
     ids = frame_image_ids([r.rgb for r in ds.records[:frames]], gt)
@@ -148,15 +153,16 @@ def bench_detect(ds: Dataset, arch: str, weights: str | None, frames: int, batch
             det = Detector(build_detector(cfg), DetectorInfo(cfg, ClassMap.from_names(cfg.class_names, cfg.class_names), "", "random"),
                            InferenceConfig(batch_size=batch, precision=precision, channels_last=cl, device="cpu"))
         det(images[:batch])  # warm-up
-        t0, c0 = time.perf_counter(), time.process_time()
-        out = []
-        for b in range(0, frames, batch):
-            out.extend(det(images[b:b + batch]))
-        dt, dc = time.perf_counter() - t0, time.process_time() - c0
+        dt = float("inf")
+        for _ in range(reps):  # fastest of ``reps`` passes (robust to other processes' load)
+            t0 = time.perf_counter()
+            out = []
+            for b in range(0, frames, batch):
+                out.extend(det(images[b:b + batch]))
+            dt = min(dt, time.perf_counter() - t0)
         key = f"{precision}{'+channels_last' if cl else ''}"
         outputs[key] = out
-        row = {"config": key, "frames_per_s": round(frames / dt, 3), "frames_per_cpu_s": round(frames / dc, 3),
-               "detections": int(sum(len(o) for o in out)),
+        row = {"config": key, "frames_per_s": round(frames / dt, 3), "detections": int(sum(len(o) for o in out)),
                "map50": None, "agree_with_fp32": None, "max_score_diff": None}
         if weights:  # accuracy means something only for trained weights
             res = evaluate_boxes(gt_sub, frames_to_results(out, ids, det.info.class_map.task_names, gt_sub))
@@ -166,7 +172,7 @@ def bench_detect(ds: Dataset, arch: str, weights: str | None, frames: int, batch
         base = outputs["fp32"]
         for r in rows:
             r["agree_with_fp32"], r["max_score_diff"] = (round(x, 4) for x in _match(base, outputs[r["config"]]))
-    return {"arch": arch, "weights": weights, "frames": frames, "batch": batch, "rows": rows}
+    return {"arch": arch, "weights": weights, "frames": frames, "batch": batch, "repeats": reps, "rows": rows}
 
 
 def main() -> None:
@@ -175,8 +181,8 @@ def main() -> None:
     ap.add_argument("--weights", default=None, help="compact checkpoint (detect accuracy is meaningful only with trained weights)")
     ap.add_argument("--archs", default="compact", help="architectures for the fine-tuning benchmark, comma-separated")
     ap.add_argument("--detect-archs", default="compact", help="architectures for the detect benchmark (only compact uses --weights)")
-    ap.add_argument("--steps", type=int, default=6)
-    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--steps", type=int, default=4, help="micro-batches timed per loss set")
+    ap.add_argument("--reps", type=int, default=3, help="repeats (the fastest counts)")
     ap.add_argument("--micro-batch", type=int, default=4)
     ap.add_argument("--frames", type=int, default=24)
     ap.add_argument("--batch", type=int, default=2)
@@ -190,42 +196,41 @@ def main() -> None:
            "data": str(a.data), "finetune": [], "detect": []}
     for arch in a.archs.split(","):
         w = a.weights if arch in ("compact", "maskrcnn_mobilenet_v3_fpn") else None
-        r = bench_finetune(ds, arch, w, a.steps, a.micro_batch, a.rounds)
+        r = bench_finetune(ds, arch, w, a.steps, a.micro_batch, a.reps)
         print(json.dumps(r))
         res["finetune"].append(r)
     for arch in a.detect_archs.split(","):
         w = a.weights if arch in ("compact", "maskrcnn_mobilenet_v3_fpn") else None
-        res["detect"].append(bench_detect(ds, arch, w, a.frames, a.batch))
+        frames = a.frames if w else min(a.frames, 8)  # random-weight models: speed only, fewer frames
+        res["detect"].append(bench_detect(ds, arch, w, frames, a.batch, a.reps))
         print(json.dumps(res["detect"][-1]))
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_detector.json").write_text(json.dumps(res, indent=2) + "\n")
     lines = ["# Detector benchmarks", "", f"Command: `python benchmarks/bench_detector.py --data {a.data}"
              f"{' --weights ' + a.weights if a.weights else ''} --archs {a.archs} --detect-archs {a.detect_archs} "
-             f"--steps {a.steps} --rounds {a.rounds} --threads {a.threads}`", "",
+             f"--steps {a.steps} --reps {a.reps} --threads {a.threads}`", "",
+             "Every rate is the fastest of the repeats (other processes share this machine's 2 cores).", "",
              "Agreement: fraction of the fp32 detections scoring >= 0.3 that the other configuration also returns "
              "(same label, IoU >= 0.9); max score diff over those. R50 detect runs with random weights (100 "
              "detections per frame, so mask pasting weighs more than with a trained model).", "",
              f"Machine: {res['machine']}", "", "## Fine-tuning step (forward + backward + SGD step)", "",
-             "Wall-clock rates suffer from other processes on a shared machine; rates per CPU-second "
-             "(one torch thread) measure the work itself.", "",
-             "| arch | micro-batch | images/s, all losses | images/s, plain Mask R-CNN | extra cost (wall) | "
-             "images/CPU-s, all | images/CPU-s, plain | extra cost (CPU) | triplet anchors / step |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "| arch | micro-batch | images/s, all losses | images/s, plain Mask R-CNN | extra cost | triplet anchors / step |",
+             "|---|---:|---:|---:|---:|---:|"]
     for r in res["finetune"]:
         lines.append(f"| {r['arch']} | {r['micro_batch']} | {r['images_per_s_full']} | {r['images_per_s_plain']} | "
-                     f"{r['overhead_pct']} % | {r['images_per_cpu_s_full']} | {r['images_per_cpu_s_plain']} | "
-                     f"{r['overhead_cpu_pct']} % | {r['mean_triplet_anchors']} |")
+                     f"{r['overhead_pct']} % | {r['mean_triplet_anchors']} |")
+
     def fmt(x, pct=False):
         return "n/a" if x is None else (f"{100 * x:.2f}" if pct else f"{x}")
 
     for d in res["detect"]:
         lines += ["", f"## detect ({d['arch']}, {'weights ' + d['weights'] if d['weights'] else 'random weights'}, "
                   f"{d['frames']} frames of 320x240, batch {d['batch']})", "",
-                  "| config | frames/s | frames/CPU-s | mAP@50 vs GT | detections | agreement with fp32 (%) | max score diff |",
-                  "|---|---:|---:|---:|---:|---:|---:|"]
+                  "| config | frames/s | mAP@50 vs GT | detections | agreement with fp32 (%) | max score diff |",
+                  "|---|---:|---:|---:|---:|---:|"]
         for r in d["rows"]:
-            lines.append(f"| {r['config']} | {r['frames_per_s']} | {r['frames_per_cpu_s']} | {fmt(r['map50'], True)} | {r['detections']} | "
+            lines.append(f"| {r['config']} | {r['frames_per_s']} | {fmt(r['map50'], True)} | {r['detections']} | "
                          f"{fmt(r['agree_with_fp32'], True)} | {fmt(r['max_score_diff'])} |")
     lines.append("")
     (out / "bench_detector.md").write_text("\n".join(lines))

@@ -12,7 +12,10 @@ Variants:
   otherwise random (same architecture and cost: timing only).
 
 Each variant runs with the cache off and on (``cache_xy_m`` 0.1 m, ``cache_yaw_deg`` 10); the
-report gives steps/s, the cache hit rate, the detector runs and where the time goes.
+report gives steps/s, the cache hit rate, the detector runs and where the time goes. Two
+workloads: ``random`` (random start poses and goals: few exact revisits, the cache's worst case)
+and ``repeat`` (every episode starts at the same pose with the same goal sequence, as when several
+runs explore the same place: from the second episode on, every view is a revisit).
 
 Run: ``.venv/bin/python benchmarks/bench_explore.py [--episodes 3] [--compact-episodes 2]``
 Writes ``benchmarks/results/explore.json`` and ``benchmarks/results/explore.md``.
@@ -59,7 +62,7 @@ def _compact_detector():
     return CheckpointDetections.from_detector(det, "compact-random"), "random weights (timing only)"
 
 
-def run_variant(scene: str, detector: str, cache: bool, episodes: int, seed: int) -> dict:
+def run_variant(scene: str, detector: str, cache: bool, episodes: int, seed: int, workload: str = "random") -> dict:
     cfg = ExplorerConfig(detector=DetectorConfig(spec="gt-noisy" if detector == "gt-noisy" else "checkpoint", cache=cache))
     sensor = SensorConfig(seed=seed, color=detector != "gt-noisy")
     env = ExploreEnv(parse_scenes([scene]), cfg, sensor, scene_cache_dir=str(ROOT / "benchmarks" / "_work" / "explore" / "scenes"))
@@ -72,7 +75,11 @@ def run_variant(scene: str, detector: str, cache: bool, episodes: int, seed: int
     frames, macro = 0, 0
     t0 = time.perf_counter()
     for e in range(episodes):
-        env.reset(seed=seed if e == 0 else None)
+        if workload == "repeat":
+            env.reset(seed=seed)
+            rng = np.random.default_rng(seed)
+        else:
+            env.reset(seed=seed if e == 0 else None)
         done = False
         while not done:
             _, _, term, trunc, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
@@ -82,7 +89,7 @@ def run_variant(scene: str, detector: str, cache: bool, episodes: int, seed: int
     wall = time.perf_counter() - t0
     t = env.explorer.timing.to_dict()
     cs = env.cache_stats()
-    return {"detector": detector, "weights": weights, "cache": cache, "episodes": episodes, "steps": frames, "goals": macro,
+    return {"workload": workload, "detector": detector, "weights": weights, "cache": cache, "episodes": episodes, "steps": frames, "goals": macro,
             "wall_s": round(wall, 2), "steps_per_s": round(frames / wall, 2), "goals_per_s": round(macro / wall, 3),
             "detector_runs": int(t["detector_runs"]), "cache_hit_rate": round(cs["hit_rate"], 3),
             "time_split_s": {k: round(v, 2) for k, v in t.items() if k.endswith("_s")}}
@@ -95,16 +102,18 @@ def main() -> None:
     ap.add_argument("--compact-episodes", type=int, default=2)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--skip-compact", action="store_true")
+    ap.add_argument("--workloads", default="random,repeat", help="comma-separated: random, repeat")
     args = ap.parse_args()
     torch.set_num_threads(1)
     rows = []
-    for det, n in (("gt-noisy", args.episodes), ("compact", args.compact_episodes)):
-        if det == "compact" and args.skip_compact:
-            continue
-        for cache in (False, True):
-            r = run_variant(args.scene, det, cache, n, args.seed)
-            print(json.dumps(r))
-            rows.append(r)
+    for workload in args.workloads.split(","):
+        for det, n in (("gt-noisy", args.episodes), ("compact", args.compact_episodes)):
+            if det == "compact" and args.skip_compact:
+                continue
+            for cache in (False, True):
+                r = run_variant(args.scene, det, cache, n, args.seed, workload)
+                print(json.dumps(r), flush=True)
+                rows.append(r)
     out = {"benchmark": "explore env steps/s", "scene": args.scene, "sensor": "128x96", "replan_every": 3,
            "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(), "torch_threads": 1,
                        "note": "2 cores shared with other jobs: absolute numbers are noisy, ratios less so"},
@@ -114,11 +123,11 @@ def main() -> None:
     (res / "explore.json").write_text(json.dumps(out, indent=2) + "\n")
     lines = ["# Look Around environment throughput", "", f"Scene `{args.scene}`, 128x96 frames, random goals, 300-step episodes, "
              "one thread, same seeds for every row. `python benchmarks/bench_explore.py`.", "",
-             "| detector | cache | episodes | steps/s | goals/s | detector runs / steps | cache hit rate | sensor s | detect s | maps s | plan s |",
-             "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "| workload | detector | cache | episodes | steps/s | goals/s | detector runs / frames | cache hit rate | sensor s | detector s | maps s (incl. detector) | plan s |",
+             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:
         ts = r["time_split_s"]
-        lines.append(f"| {r['detector']} ({r['weights']}) | {'on' if r['cache'] else 'off'} | {r['episodes']} | {r['steps_per_s']:.1f} | "
+        lines.append(f"| {r['workload']} | {r['detector']} ({r['weights']}) | {'on' if r['cache'] else 'off'} | {r['episodes']} | {r['steps_per_s']:.1f} | "
                      f"{r['goals_per_s']:.2f} | {r['detector_runs']} / {r['steps'] + r['episodes']} | {r['cache_hit_rate']:.2f} | "
                      f"{ts['sensor_s']:.1f} | {ts['detect_s']:.1f} | {ts['maps_s']:.1f} | {ts['plan_s']:.1f} |")
     (res / "explore.md").write_text("\n".join(lines) + "\n")
