@@ -7,6 +7,7 @@ D=data_samples
 rm -rf "$D/scenes" "$D/logs" "$D/pictures"
 $L sim scene --seed 1 --style source --out "$D/scenes/source-seed1"
 $L sim scene --seed 3 --style target --out "$D/scenes/target-seed3"
+$L sim scene --seed 3 --style shifted --out "$D/scenes/shifted-seed3"  # the quick Table I preset explores it
 $L sim record "$D/scenes/source-seed1" --policy frontier --steps 119 --seed 0 --compressed --no-depth-noise --out "$D/logs/source-seed1-frontier"
 $L sim record "$D/scenes/target-seed3" --policy random-goals --steps 119 --seed 0 --compressed --no-depth-noise --out "$D/logs/target-seed3-random-goals"
 for s in source-seed1 target-seed3; do

@@ -1,4 +1,4 @@
-"""Config files for commands: TOML or JSON, keys named like the dataclass fields / CLI options."""
+"""Config files for commands: TOML, YAML or JSON, keys named like the dataclass fields / CLI options."""
 
 from __future__ import annotations
 
@@ -14,7 +14,8 @@ T = TypeVar("T")
 
 
 def load_config_file(path: Path | str | None, section: str | None = None) -> dict[str, Any]:
-    """Read a TOML (``.toml``) or JSON file; return the ``[section]`` table if it has one, else the top level.
+    """Read a TOML (``.toml``), YAML (``.yaml``/``.yml``) or JSON file; return the ``[section]`` table if it has
+    one, else the top level.
 
     Keys may use dashes or underscores (``sync-tolerance-ms`` == ``sync_tolerance_ms``).
     """
@@ -25,10 +26,20 @@ def load_config_file(path: Path | str | None, section: str | None = None) -> dic
         text = path.read_text()
     except OSError as e:
         raise InputError(f"{path}: cannot read config file ({e.strerror})") from None
+    kind = {".toml": "TOML", ".yaml": "YAML", ".yml": "YAML"}.get(path.suffix.lower(), "JSON")
     try:
-        data = tomllib.loads(text) if path.suffix == ".toml" else json.loads(text)
-    except (tomllib.TOMLDecodeError, json.JSONDecodeError) as e:
-        raise InputError(f"{path}: invalid {'TOML' if path.suffix == '.toml' else 'JSON'} ({e})") from None
+        if kind == "TOML":
+            data = tomllib.loads(text)
+        elif kind == "YAML":
+            import yaml
+
+            data = yaml.safe_load(text) or {}
+        else:
+            data = json.loads(text)
+    except Exception as e:  # TOMLDecodeError, yaml.YAMLError, JSONDecodeError
+        raise InputError(f"{path}: invalid {kind} ({e})") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: the top level must be a table of options, got {type(data).__name__}")
     if section and isinstance(data.get(section), dict):
         data = data[section]
     return {k.replace("-", "_"): v for k, v in data.items()}

@@ -97,3 +97,32 @@ def test_explore_errors_are_one_line(scene_dir, tmp_path, capsys):
     assert main(["explore", "replay", str(tmp_path), "--policy", "frontier", "--out", str(tmp_path / "z")]) == 2
     err = capsys.readouterr().err
     assert "no policy file" in err and "not a scene folder" in err and "not a lookaround dataset" in err
+
+
+def _episode_goals(scene, src, seed: int) -> list:
+    from lookaround_cli.policy.config import ExplorerConfig, SensorConfig
+    from lookaround_cli.policy.env import make_sim_explorer
+    from lookaround_cli.policy.runner import run_episode
+    import numpy as np
+
+    cfg = ExplorerConfig(goal_interval=6, episode_steps=18)
+    ex = make_sim_explorer(scene, "t", cfg, SensorConfig(width=64, height=48, seed=seed), None)
+    dec = run_episode(ex, src, np.random.default_rng([seed, 2]), cfg.reward, None, seed)
+    return [d.goal for d in dec]
+
+
+def test_goal_sources_start_each_episode_fresh_and_sampling_is_seeded(scene_dir, untrained_policy):
+    """A frontier picker reused across episodes behaves as a fresh one; sampled policy goals follow the seed."""
+    from lookaround_cli.policy.goals import make_goal_source
+    from lookaround_cli.sim.scene import Scene
+
+    scene = Scene.load(scene_dir)
+    reused = make_goal_source("frontier")
+    _episode_goals(scene, reused, 1)
+    assert _episode_goals(scene, reused, 2) == _episode_goals(scene, make_goal_source("frontier"), 2)
+    a = _episode_goals(scene, make_goal_source(str(untrained_policy), deterministic=False), 3)
+    torch.manual_seed(123)  # the global generator must not matter
+    b = _episode_goals(scene, make_goal_source(str(untrained_policy), deterministic=False), 3)
+    assert a == b and len(a) >= 2
+    c = _episode_goals(scene, make_goal_source(str(untrained_policy), deterministic=False), 4)
+    assert c != a

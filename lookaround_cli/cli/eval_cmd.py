@@ -40,10 +40,9 @@ def eval_cmd(
     if weights is not None:
         if dataset is None:
             raise InputError("--weights needs --dataset DIR (the frames to run the detector on)")
-        from lookaround_cli.detection.cache import run_detection
         from lookaround_cli.detection.config import InferenceConfig
         from lookaround_cli.detection.inference import Detector
-        from lookaround_cli.evaluation.predictions import detections_to_results, frame_image_ids
+        from lookaround_cli.evaluation.checkpoint_eval import detector_results
         from lookaround_cli.io.dataset import Dataset
 
         ds = Dataset(dataset)
@@ -52,11 +51,7 @@ def eval_cmd(
         name = detector or (Path(weights).stem if weights.upper() != "DEFAULT" else f"coco-{arch or 'maskrcnn_resnet50_fpn'}")
         det = Detector.from_weights(weights, None, arch, None, InferenceConfig(batch_size=batch_size, device=device, precision=precision))
         with rate_progress(f"detect {name}", "frames") as update:
-            cache = run_detection(ds, name, det, overwrite=overwrite, progress=lambda d, t: update(d, t))
-        ids = frame_image_ids([r.rgb for r in ds.records], gt_obj)
-        if not any(i is not None for i in ids):
-            raise InputError(f"{gt}: none of its images is a frame of {ds.root} (file_name must be the frame's rgb path)")
-        pred_obj = detections_to_results(((ids[fi], b, s, lab) for fi, b, s, lab in cache.iter_boxes()), cache.class_names, gt_obj)
+            pred_obj, cache = detector_results(ds, det, name, gt_obj, overwrite, progress=lambda d, t: update(d, t), gt_where=str(gt))
         out = out or ds.root / "reports" / f"eval-{name}"
         inputs = {"ground truth": str(gt), "weights": str(weights), "dataset": str(ds.root), "detections": str(cache.root)}
     else:

@@ -31,6 +31,10 @@ class GoalSource(Protocol):
         """The next goal (2,) (m) for a robot at ``pose`` (x, y, yaw), or None."""
         ...
 
+    def reset(self) -> None:
+        """Forget everything from the previous episode (called at the start of each)."""
+        ...
+
 
 class PickerGoals:
     """A baseline :class:`GoalPicker` (random goals, frontier) as a goal source.
@@ -42,6 +46,10 @@ class PickerGoals:
     def __init__(self, picker: GoalPicker) -> None:
         self.picker = picker
         self.name = picker.name
+
+    def reset(self) -> None:
+        if hasattr(self.picker, "reset"):
+            self.picker.reset()
 
     def choose(self, m: ExplorationMap, pose: tuple[float, float, float], rng: np.random.Generator) -> np.ndarray | None:
         g = self.picker.pick(m.grid, np.array(pose[:2], float), rng)
@@ -69,9 +77,20 @@ class LearnedGoals:
         self.last_obs: np.ndarray | None = None
         self.last_action: np.ndarray | None = None
 
+    def reset(self) -> None:
+        self.last_obs, self.last_action = None, None
+
     def choose(self, m: ExplorationMap, pose: tuple[float, float, float], rng: np.random.Generator) -> np.ndarray | None:
         obs = self.builder.build(m, pose)
-        a = self.policy.act(obs, self.deterministic)
+        if self.deterministic:
+            a = self.policy.act(obs, True)
+        else:
+            import torch
+
+            # sampled goals follow the episode's generator (reproducible), without touching torch's global state
+            with torch.random.fork_rng(devices=[]):
+                torch.manual_seed(int(rng.integers(2**31)))
+                a = self.policy.act(obs, False)
         self.last_obs, self.last_action = obs, a
         return self.builder.goal_from_action(a, pose)
 

@@ -124,6 +124,8 @@ def replay(dataset: Path | str, source: GoalSource, out: Path | str, config: Exp
     done = 0
     for ep in ds.episodes:
         idx = [r.index for r in ds.records if r.episode == ep]
+        if hasattr(source, "reset"):
+            source.reset()
         fz = float(floor_z) if floor_z is not None else estimate_floor_z(ds, idx)
         T0 = ds.records[idx[0]].T_world_cam
         m = ExplorationMap(K, config.map, config.occupancy, fz, T0[:2, 3])

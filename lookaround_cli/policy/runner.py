@@ -91,6 +91,8 @@ def run_episode(explorer: Explorer, source: GoalSource, rng: np.random.Generator
         The decisions (goals) in order.
     """
     explorer.reset(start, seed)
+    if hasattr(source, "reset"):
+        source.reset()
     tracker = RewardTracker(reward)
     assert explorer.map is not None
     tracker.reset(explorer.map)

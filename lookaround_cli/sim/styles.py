@@ -9,6 +9,8 @@ untextured, noise-free family for tests.
 
 from __future__ import annotations
 
+import dataclasses
+
 import copy
 from dataclasses import dataclass, field
 
@@ -309,7 +311,18 @@ _PLAIN = Style(
     color_noise=ColorNoiseConfig(enabled=False),
 )
 
-STYLES: dict[str, Style] = {s.name: s for s in (_SOURCE, _TARGET, _PLAIN)}
+# A milder domain shift than ``target``: the source family's colours and textures, but target-style
+# furniture shapes and sizes, light, camera and sensor noise. The compact detector trained on source
+# scenes keeps about 45 % of its mAP@50 here (15 against 34, benchmarks/results/domain_gap.md), as a
+# COCO detector does in Habitat scenes in the paper; on ``target`` it keeps about 20 % (7), too little
+# for any label-free method to start from. Table I explores and tests in this family.
+_SHIFTED = dataclasses.replace(
+    _SOURCE, name="shifted",
+    description="source-style colours and textures with target-style furniture shapes, light, camera and sensor noise",
+    templates=_TARGET.templates, size_range=_TARGET.size_range, lighting=_TARGET.lighting, camera=_TARGET.camera,
+    depth_noise=_TARGET.depth_noise, color_noise=_TARGET.color_noise)
+
+STYLES: dict[str, Style] = {s.name: s for s in (_SOURCE, _TARGET, _SHIFTED, _PLAIN)}
 
 
 def get_style(name: str) -> Style:

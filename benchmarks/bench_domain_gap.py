@@ -1,0 +1,95 @@
+"""How much of its accuracy the off-the-shelf detector keeps in each style family, and which style
+factors make the gap (so that Table I runs in a domain where label-free adaptation can start).
+
+For every family (and for the source family with one group of target factors swapped in), two
+unseen scenes (seeds 400, 401), ``--views`` random viewpoints each at 320x240; box mAP@50 of
+``data_samples/detector/compact_source.pt`` on the pooled views.
+
+Run: ``.venv/bin/python benchmarks/bench_domain_gap.py [--views 40]``.
+Writes ``benchmarks/results/domain_gap.json`` and ``benchmarks/results/domain_gap.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from lookaround_cli.bench.table1 import evaluate_on  # noqa: E402
+from lookaround_cli.sim import styles as S  # noqa: E402
+from lookaround_cli.sim.generator import generate_apartment  # noqa: E402
+from lookaround_cli.sim.recorder import write_testset  # noqa: E402
+from lookaround_cli.sim.simulator import SimConfig  # noqa: E402
+
+
+def variants() -> dict[str, S.Style]:
+    src, tgt = S.STYLES["source"], S.STYLES["target"]
+    return {
+        "source": src,
+        "shifted (Table I)": S.STYLES["shifted"],
+        "target": tgt,
+        "source + target light, camera, noise": dataclasses.replace(src, lighting=tgt.lighting, camera=tgt.camera,
+                                                                     depth_noise=tgt.depth_noise, color_noise=tgt.color_noise),
+        "source + target colours, textures": dataclasses.replace(src, palettes=tgt.palettes, textures=tgt.textures,
+                                                                  color_jitter=tgt.color_jitter),
+        "source + target shapes, sizes": dataclasses.replace(src, templates=tgt.templates, size_range=tgt.size_range),
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--views", type=int, default=40)
+    ap.add_argument("--seeds", default="400,401")
+    ap.add_argument("--weights", default=str(ROOT / "data_samples" / "detector" / "compact_source.pt"))
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    seeds = [int(s) for s in args.seeds.split(",")]
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name, style in variants().items():
+            t0 = time.time()
+            sets = []
+            for seed in seeds:
+                d = Path(tmp) / f"{len(rows)}-{seed}"
+                write_testset(generate_apartment(seed, style), d, args.views, SimConfig(seed=seed), min_objects=1)
+                sets.append(d)
+            per = [evaluate_on(args.weights, [d], "gap", d / "eval", 1) for d in sets]
+            pooled = evaluate_on(args.weights, sets, "gap", Path(tmp) / f"eval-{len(rows)}", 1)
+            r = {"family": name, "map50": round(100 * pooled["map50"], 2), "map": round(100 * pooled["map"], 2),
+                 "per_scene_map50": [round(100 * p["map50"], 2) for p in per], "images": pooled["num_images"],
+                 "gt_boxes": pooled["num_gt"], "wall_s": round(time.time() - t0, 1)}
+            print(json.dumps(r), flush=True)
+            rows.append(r)
+    src = rows[0]["map50"]
+    out = {"benchmark": "domain gap of the off-the-shelf detector", "weights": str(Path(args.weights).relative_to(ROOT)),
+           "views_per_scene": args.views, "scene_seeds": seeds, "rows": rows}
+    res = ROOT / "benchmarks" / "results"
+    res.mkdir(parents=True, exist_ok=True)
+    (res / "domain_gap.json").write_text(json.dumps(out, indent=2) + "\n")
+    lines = ["# Domain gap of the off-the-shelf detector", "",
+             f"`compact_source.pt` (trained on source-style scenes only), box mAP@50 (%) on {args.views} random views in each "
+             f"of two unseen scenes (seeds {', '.join(map(str, seeds))}) per family, 320x240. "
+             "`python benchmarks/bench_domain_gap.py`.", "",
+             "| family | mAP@50 | kept of source | per scene | mAP@[.5:.95] | GT boxes |", "|---|---:|---:|---|---:|---:|"]
+    for r in rows:
+        lines.append(f"| {r['family']} | {r['map50']:.2f} | {100 * r['map50'] / src:.0f} % | "
+                     f"{' / '.join(f'{x:.1f}' for x in r['per_scene_map50'])} | {r['map']:.2f} | {r['gt_boxes']} |")
+    lines += ["", "Every group of target factors alone costs a third or more of the accuracy; all of them together "
+              "(`target`) leave the detector at a few points, where its pseudo-labels are almost all wrong. The "
+              "`shifted` family keeps the source colours and textures and takes everything else from the target "
+              "family: the regime of the paper's COCO detector in Gibson scenes.", ""]
+    (res / "domain_gap.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()

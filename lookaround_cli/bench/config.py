@@ -1,0 +1,194 @@
+"""Settings of the Table I experiment (`lookaround bench table1`): which scenes are explored and which
+are tested, the rows (exploration policies) and columns (perception methods), the frame budget and the
+fine-tuning recipe every cell shares.
+
+Paths in a config file are relative to the current directory (the repository root for the bundled
+configs). Defaults are the full table at the scale this 2-core machine runs in a few hours; ``QUICK``
+is the `--quick` preset that ``make demo`` runs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from lookaround_cli.config_file import apply_to_dataclass, load_config_file
+from lookaround_cli.errors import InputError
+
+#: Perception methods (columns), in the paper's order.
+COLUMNS = ("self-training", "seal", "reconciliation", "ground-truth")
+#: Which losses each column fine-tunes with: (soft targets, triplet).
+COLUMN_LOSSES = {"self-training": (False, False), "seal": (False, False), "reconciliation": (True, True),
+                 "ground-truth": (False, False)}
+#: The row name that stands for "the best baseline row" in ``key_rows``.
+BEST_BASELINE = "best-baseline"
+
+
+@dataclass(frozen=True)
+class RowSpec:
+    """One exploration policy (a row).
+
+    Attributes:
+        name: row label in the table.
+        policy: ``random-goals``, ``frontier``, ``lookaround`` (the bundled policy) or a policy file/folder.
+        stochastic: sample a learned policy's goals (else its mean goal).
+        baseline: counts as a baseline for ``best-baseline`` (the non-learned rows).
+    """
+
+    name: str
+    policy: str
+    stochastic: bool = False
+    baseline: bool = False
+
+
+def _default_rows() -> list[RowSpec]:
+    return [RowSpec("random goals", "random-goals", baseline=True), RowSpec("frontier", "frontier", baseline=True),
+            RowSpec("Look Around", "lookaround", stochastic=True)]
+
+
+def _default_finetune() -> dict[str, Any]:
+    # Not the paper's SGD 1e-4 x 10 epochs over 7,500 frames per policy: with a few hundred frames per
+    # row that recipe hardly moves the weights. AdamW (as in the compact detector's pretraining) at a
+    # fifth of the pretraining rate, constant, a fixed number of epochs; the same for every cell.
+    return {"optimizer": "adamw", "lr": 1e-4, "weight_decay": 1e-4, "epochs": 3, "batch_size": 8, "micro_batch": 4,
+            "workers": 0, "threads": 1, "select": "last"}
+
+
+@dataclass(frozen=True)
+class Table1Config:
+    """The whole experiment.
+
+    Attributes:
+        detector: the off-the-shelf detector checkpoint (the compact detector pretrained on source scenes).
+        explore_scenes: scenes the robot explores, in a style the detector never saw (default: the
+            ``shifted`` family, see :mod:`lookaround_cli.sim.styles`); specs as ``explore --scene`` takes
+            (``shifted:300``, ``target:300``, a scene folder).
+        test_scenes: other scenes of that style, never explored: the test set.
+        test_views: random viewpoints (varied headings) per test scene, with ground truth.
+        steps_per_scene: actions per exploration episode (frames = steps + 1), the same for every row.
+        width, height: image size (px) of exploration and test frames.
+        rows: exploration policies.
+        columns: perception methods (subset of :data:`COLUMNS`).
+        seeds: seeds of the key cells (the first seed runs every cell).
+        key_rows / key_columns: the cells that run with every seed; ``best-baseline`` names the baseline
+            row with the highest first-seed mAP@50 in the first key column.
+        explore_detector: detections that build the robot's online map while exploring: ``detector``
+            (the off-the-shelf detector, as on a real robot) or ``gt-noisy``.
+        goal_interval: most steps spent on one goal.
+        finetune: :class:`~lookaround_cli.detection.engine.TrainConfig` keys shared by every cell
+            (the soft/triplet switches are set per column).
+        label: :class:`~lookaround_cli.labeling.config.LabelConfig` keys shared by every label method.
+        detect_batch: images per detector forward pass.
+        jobs: cells fine-tuned in parallel processes (each with ``finetune.threads`` torch threads).
+        picture_scene: the explore scene whose trajectories are drawn side by side (default: the first).
+    """
+
+    detector: str = "data_samples/detector/compact_source.pt"
+    explore_scenes: tuple[str, ...] = ("shifted:300", "shifted:301")
+    test_scenes: tuple[str, ...] = ("shifted:100", "shifted:101")
+    test_views: int = 60
+    steps_per_scene: int = 150
+    width: int = 320
+    height: int = 240
+    rows: tuple[RowSpec, ...] = field(default_factory=lambda: tuple(_default_rows()))
+    columns: tuple[str, ...] = COLUMNS
+    seeds: tuple[int, ...] = (0, 1)
+    key_rows: tuple[str, ...] = ("Look Around", BEST_BASELINE)
+    key_columns: tuple[str, ...] = ("reconciliation",)
+    explore_detector: str = "detector"
+    goal_interval: int = 20
+    finetune: dict[str, Any] = field(default_factory=_default_finetune)
+    label: dict[str, Any] = field(default_factory=dict)
+    detect_batch: int = 2
+    jobs: int = 2
+    picture_scene: str | None = None
+
+    def validate(self) -> None:
+        """Raise InputError for an inconsistent config."""
+        bad = [c for c in self.columns if c not in COLUMNS]
+        if bad:
+            raise InputError(f"table1 columns: unknown {', '.join(bad)} (known: {', '.join(COLUMNS)})")
+        names = [r.name for r in self.rows]
+        if len(set(names)) != len(names) or not names:
+            raise InputError(f"table1 rows: names must be unique and at least one, got {names}")
+        for k in self.key_rows:
+            if k != BEST_BASELINE and k not in names:
+                raise InputError(f"table1 key_rows: {k!r} is not a row ({', '.join(names)})")
+        for k in self.key_columns:
+            if k not in self.columns:
+                raise InputError(f"table1 key_columns: {k!r} is not a column ({', '.join(self.columns)})")
+        if not self.seeds:
+            raise InputError("table1 seeds: give at least one")
+        if not self.explore_scenes or not self.test_scenes:
+            raise InputError("table1: explore_scenes and test_scenes must not be empty")
+        overlap = set(self.explore_scenes) & set(self.test_scenes)
+        if overlap:
+            raise InputError(f"table1: scenes {sorted(overlap)} are both explored and tested; the test set must be unseen")
+        if self.explore_detector not in ("detector", "gt-noisy"):
+            raise InputError(f"table1 explore_detector must be 'detector' or 'gt-noisy', got {self.explore_detector!r}")
+        if self.steps_per_scene < 1 or self.test_views < 1 or self.jobs < 1:
+            raise InputError("table1: steps_per_scene, test_views and jobs must be >= 1")
+        if not Path(self.detector).is_file() and self.detector.upper() != "DEFAULT":
+            raise InputError(f"table1 detector: {self.detector} not found (the off-the-shelf checkpoint)")
+
+    def rows_by_name(self) -> dict[str, RowSpec]:
+        return {r.name: r for r in self.rows}
+
+
+#: The `--quick` preset (`make demo`): one row, two columns, the bundled target scene, a few minutes.
+QUICK = Table1Config(
+    explore_scenes=("data_samples/scenes/shifted-seed3",), test_scenes=("shifted:100",), test_views=40,
+    steps_per_scene=120, rows=(RowSpec("Look Around", "lookaround", stochastic=True),),
+    columns=("self-training", "reconciliation"), seeds=(0,), key_rows=(), key_columns=(),
+    finetune={**_default_finetune(), "epochs": 2}, jobs=1)
+
+
+def _rows_from(values: Any) -> tuple[RowSpec, ...]:
+    if not isinstance(values, list):
+        raise InputError("table1 rows: expected a list of {name, policy, stochastic, baseline} tables")
+    out = []
+    for v in values:
+        if isinstance(v, str):
+            v = {"name": v, "policy": v, "baseline": v in ("random-goals", "frontier")}
+        if not isinstance(v, dict) or "name" not in v or "policy" not in v:
+            raise InputError(f"table1 rows: each row needs a name and a policy, got {v!r}")
+        out.append(apply_to_dataclass(RowSpec(str(v["name"]), str(v["policy"])), {k: x for k, x in v.items()}, "table1 row"))
+    return tuple(out)
+
+
+def load_table1_config(path: Path | str | None, base: Table1Config = Table1Config(),
+                       overrides: dict[str, Any] | None = None) -> Table1Config:
+    """Read a YAML/TOML/JSON config (a ``table1`` table or the top level) over ``base``.
+
+    Args:
+        path: the file, or None for ``base`` alone.
+        base: defaults (the full table, or :data:`QUICK`).
+        overrides: values set after the file (CLI flags).
+
+    Raises:
+        InputError: unknown keys or inconsistent values.
+    """
+    values = load_config_file(path, "table1") if path is not None else {}
+    values.update({k: v for k, v in (overrides or {}).items() if v is not None})
+    if "rows" in values:
+        values["rows"] = _rows_from(values["rows"])
+    if "finetune" in values:
+        if not isinstance(values["finetune"], dict):
+            raise InputError("table1 finetune: expected a table of TrainConfig keys")
+        values["finetune"] = {**base.finetune, **values["finetune"]}
+    for k in ("explore_scenes", "test_scenes", "columns", "key_rows", "key_columns", "seeds"):
+        if k in values:
+            v = values[k]
+            values[k] = tuple(v) if isinstance(v, (list, tuple)) else (v,)
+    cfg = apply_to_dataclass(base, values, f"{path or 'table1'}")
+    cfg.validate()
+    return cfg
+
+
+def config_to_dict(cfg: Table1Config) -> dict[str, Any]:
+    """The resolved config as JSON values (recorded in every output)."""
+    d = dataclasses.asdict(cfg)
+    d["rows"] = [dataclasses.asdict(r) for r in cfg.rows]
+    return d

@@ -1,0 +1,227 @@
+"""Table I outputs: ``table1.json`` (every number), ``table1.md`` (the paper's shape), and pictures
+(trajectories side by side, disagreement maps, sample pseudo-labels, a bar chart)."""
+
+from __future__ import annotations
+
+import io
+import math
+import shutil
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from lookaround_cli import __version__
+from lookaround_cli.bench.config import config_to_dict
+from lookaround_cli.io.atomic import write_bytes_atomic, write_json_atomic
+
+PAPER = {"off_the_shelf": 40.33, "note": "paper, Table I (Habitat/Gibson, Mask R-CNN R50-FPN, 7,500 frames per policy)"}
+
+
+def cell_stats(results: list[dict], row: str, column: str) -> dict[str, Any] | None:
+    """Mean, sample standard deviation and per-seed values (mAP@50, %) of one cell."""
+    vals = sorted(((r["seed"], 100 * r["map50"]) for r in results if r["row"] == row and r["column"] == column))
+    if not vals:
+        return None
+    xs = np.array([v for _, v in vals])
+    return {"mean": float(xs.mean()), "std": float(xs.std(ddof=1)) if len(xs) > 1 else None, "n": len(xs),
+            "seeds": {int(s): float(v) for s, v in vals}}
+
+
+def _fmt(st: dict[str, Any] | None) -> str:
+    if st is None:
+        return "-"
+    if st["n"] > 1:
+        return f"{st['mean']:.2f} ± {st['std']:.2f} (n={st['n']})"
+    return f"{st['mean']:.2f}"
+
+
+def _label_pr(label_stats: dict, row: str, seed: int, column: str) -> tuple[float | None, float | None, int]:
+    """Pooled precision/recall (IoU 0.5, class-aware) of a row's pseudo-labels against the true labels."""
+    per_scene = label_stats.get(row, {}).get(seed, {}).get(column, {})
+    tp = lab = gt = 0
+    for s in per_scene.values():
+        q = ((s.get("quality") or {}).get("labels") or {}).get("overall")
+        if q:
+            tp, lab, gt = tp + q["tp"], lab + q["labels"], gt + q["gt"]
+    return (tp / lab if lab else None), (tp / gt if gt else None), lab
+
+
+def markdown(doc: dict[str, Any]) -> str:
+    """``table1.md``."""
+    cfg = doc["config"]
+    cols = cfg["columns"]
+    lines = ["# Table I on the lookaround simulator", "",
+             f"Box mAP@50 (%) on {doc['test']['images']} views of {len(cfg['test_scenes'])} unseen target-style scenes "
+             f"({', '.join(cfg['test_scenes'])}; {doc['test']['gt_boxes']} ground-truth boxes) of the off-the-shelf "
+             f"detector fine-tuned on the frames each policy collected in {', '.join(cfg['explore_scenes'])} "
+             f"({doc['frames_per_row']} frames per row), labelled by each method.", "",
+             f"**Off-the-shelf detector** (`{cfg['detector']}`, trained on source-style scenes only): "
+             f"**{100 * doc['off_the_shelf']['map50']:.2f}** mAP@50 (the paper: {PAPER['off_the_shelf']}).", "",
+             "| exploration policy | " + " | ".join(c.replace("-", " ") for c in cols) + " |",
+             "|---|" + "---:|" * len(cols)]
+    for row in doc["rows"]:
+        cells = [doc["table"].get(row, {}).get(c) for c in cols]
+        lines.append(f"| {row} | " + " | ".join(_fmt(c) for c in cells) + " |")
+    lines += ["", "Cells with n > 1: mean ± sample standard deviation over seeds (exploration start poses, sensor noise "
+              "and fine-tuning seed all change with the seed). Gains over the off-the-shelf detector:", ""]
+    base = 100 * doc["off_the_shelf"]["map50"]
+    lines += ["| exploration policy | " + " | ".join(c.replace("-", " ") for c in cols) + " |", "|---|" + "---:|" * len(cols)]
+    for row in doc["rows"]:
+        cells = [doc["table"].get(row, {}).get(c) for c in cols]
+        lines.append(f"| {row} | " + " | ".join("-" if c is None else f"{c['mean'] - base:+.2f}" for c in cells) + " |")
+    lines += ["", "## What each policy collected and how good its pseudo-labels are", "",
+              "Exploration (first seed, summed over the explore scenes): disagreement collected online (sum of the "
+              "top-down disagreement map, nats x 5 cm cells), explored area. Pseudo-labels: precision / recall at IoU 0.5 "
+              "against the true labels of the same frames (never used for training except in the ground-truth column).", "",
+              "| exploration policy | frames | disagreement | explored m² | path m | " +
+              " | ".join(f"{c} P / R (labels)" for c in cols if c != "ground-truth") + " |",
+              "|---|---:|---:|---:|---:|" + "---:|" * len([c for c in cols if c != "ground-truth"])]
+    for row in doc["rows"]:
+        e = doc["exploration"].get(row, {})
+        lab = doc["labels"].get(row, {})
+        pr = []
+        for c in cols:
+            if c == "ground-truth":
+                continue
+            q = lab.get(c)
+            pr.append("-" if not q or q["precision"] is None else f"{100 * q['precision']:.0f} / {100 * (q['recall'] or 0):.0f} ({q['labels']})")
+        lines.append(f"| {row} | {e.get('frames', '-')} | {e.get('disagreement', float('nan')):.0f} | "
+                     f"{e.get('explored_m2', float('nan')):.1f} | {e.get('path_m', float('nan')):.1f} | " + " | ".join(pr) + " |")
+    def rel(p: str) -> str:
+        try:
+            return str(Path(p).resolve().relative_to(Path(doc["out"]).resolve()))
+        except ValueError:
+            return p
+
+    lines += ["", "## Per cell", "", "| row | column | seed | mAP@50 | mAP@[.5:.95] | train images/s | steps | report |",
+              "|---|---|---:|---:|---:|---:|---:|---|"]
+    for r in sorted(doc["cells"], key=lambda r: (doc["rows"].index(r["row"]), cols.index(r["column"]), r["seed"])):
+        lines.append(f"| {r['row']} | {r['column']} | {r['seed']} | {100 * r['map50']:.2f} | {100 * r['map']:.2f} | "
+                     f"{r['train']['images_per_s']:.2f} | {r['train']['steps']} | `{rel(r['report'])}` |")
+    lines += ["", "## Pictures", ""] + [f"- `{p}`" for p in doc["pictures"]]
+    lines += ["", f"Preset `{doc['preset']}`, lookaround {doc['version']}, wall time {doc['wall_s'] / 60:.1f} min "
+              f"(stages: {', '.join(f'{k} {v:.0f} s' for k, v in doc['timings'].items())}). "
+              "Command: `lookaround bench table1" + (" --quick" if doc["preset"] == "quick" else "") + "`; "
+              "every number and the resolved config are in `table1.json`.", ""]
+    return "\n".join(lines)
+
+
+def _read_png(path: Path) -> np.ndarray:
+    import cv2
+
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    return img[..., ::-1]
+
+
+def _panel(images: list[tuple[str, Path]], path: Path, title: str) -> Path | None:
+    """Images side by side with titles, as one PNG."""
+    images = [(t, p) for t, p in images if p.is_file()]
+    if not images:
+        return None
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    pics = [_read_png(p) for _, p in images]
+    h = 5.0 if max(im.shape[1] / im.shape[0] for im in pics) < 1.6 else 3.6
+    fig = Figure(figsize=(max(4.0, sum(h * im.shape[1] / im.shape[0] for im in pics) + 0.3 * len(pics)), h + 0.8))
+    FigureCanvasAgg(fig)
+    for i, ((t, _), im) in enumerate(zip(images, pics)):
+        ax = fig.add_subplot(1, len(images), i + 1)
+        ax.imshow(im)
+        ax.set_title(t)
+        ax.axis("off")
+    fig.suptitle(title)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=100, bbox_inches="tight")
+    write_bytes_atomic(path, buf.getvalue())
+    return path
+
+
+def _bars(doc: dict[str, Any], path: Path) -> Path:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    cols, rows = doc["config"]["columns"], doc["rows"]
+    fig = Figure(figsize=(1.6 + 1.4 * len(cols) * max(1, len(rows)) / 2, 4))
+    FigureCanvasAgg(fig)
+    ax = fig.add_subplot(1, 1, 1)
+    w = 0.8 / max(1, len(rows))
+    for i, row in enumerate(rows):
+        m = [(doc["table"][row].get(c) or {}).get("mean", math.nan) for c in cols]
+        s = [(doc["table"][row].get(c) or {}).get("std") or 0.0 for c in cols]
+        ax.bar(np.arange(len(cols)) + (i - (len(rows) - 1) / 2) * w, m, w, yerr=s, label=row, capsize=3)
+    ax.axhline(100 * doc["off_the_shelf"]["map50"], color="k", ls="--", lw=1, label="off-the-shelf")
+    ax.set_xticks(np.arange(len(cols)), [c.replace("-", " ") for c in cols])
+    ax.set_ylabel("mAP@50 (%) on unseen target scenes")
+    ax.legend(fontsize=8)
+    ax.grid(axis="y", alpha=0.3)
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
+    write_bytes_atomic(path, buf.getvalue())
+    return path
+
+
+def pictures(run: Any, rows: list[str], columns: list[str]) -> list[str]:
+    """Trajectories of each policy in one scene side by side, their disagreement maps, sample pseudo-labels."""
+    from lookaround_cli.bench.table1 import slug
+
+    cfg = run.cfg
+    pic = run.out / "pictures"
+    pic.mkdir(parents=True, exist_ok=True)
+    scene = cfg.picture_scene or cfg.explore_scenes[0]
+    seed = cfg.seeds[0]
+    out: list[Path | None] = []
+    out.append(_panel([(r, run.log_dir(r, seed, scene) / "trajectory.png") for r in rows], pic / "trajectories.png",
+                      f"trajectories in {scene} (ground-truth top-down view; goals as crosses)"))
+    out.append(_panel([(r, run.log_dir(r, seed, scene) / "explore" / "topdown.png") for r in rows], pic / "explored_maps.png",
+                      f"the robot's own maps in {scene}: explored area, path and goals; final disagreement"))
+    lab_col = "reconciliation" if "reconciliation" in columns else next((c for c in columns if c != "ground-truth"), None)
+    if lab_col is not None:
+        dis = []
+        for r in rows:
+            found = sorted((run.data_dir(r, seed, scene) / "maps" / lab_col).rglob("disagreement_topdown.png"))
+            if found:
+                dis.append((r, found[0]))
+        out.append(_panel(dis, pic / "disagreement_maps.png", f"top-down disagreement of the 3D instances ({lab_col} map) in {scene}"))
+        samples = sorted((run.data_dir(rows[-1], seed, scene) / "maps" / lab_col).rglob("samples/frame_*.png"))
+        for k, p in enumerate(samples[:: max(1, len(samples) // 3)][:3]):
+            dst = pic / f"pseudo_labels_{slug(rows[-1])}_{k}.png"
+            shutil.copyfile(p, dst)
+            out.append(dst)
+    return [str(p.relative_to(run.out)) for p in out if p is not None]
+
+
+def write_outputs(run: Any, off: dict, results: list[dict], explore_stats: dict, label_stats: dict, key_rows: list[str],
+                  preset: str, wall_s: float) -> dict[str, Any]:
+    """Write ``table1.json``, ``table1.md`` and ``pictures/``; returns the JSON document."""
+    cfg = run.cfg
+    rows = [r.name for r in cfg.rows]
+    seed = cfg.seeds[0]
+    table = {r: {c: cell_stats(results, r, c) for c in cfg.columns} for r in rows}
+    exploration = {}
+    for r in rows:
+        summ = explore_stats.get(r, {}).get(seed, [])
+        exploration[r] = {"frames": sum(s["frames"] for s in summ), "disagreement": sum(s.get("disagreement", 0.0) for s in summ),
+                          "explored_m2": sum(s.get("explored_m2", 0.0) for s in summ),
+                          "path_m": sum(s.get("path_m", 0.0) for s in summ), "per_scene": summ}
+    labels = {}
+    for r in rows:
+        labels[r] = {}
+        for c in cfg.columns:
+            if c == "ground-truth":
+                continue
+            p, rc, n = _label_pr(label_stats, r, seed, c)
+            labels[r][c] = {"precision": p, "recall": rc, "labels": n}
+    doc: dict[str, Any] = {
+        "format": "lookaround-table1", "version": __version__, "preset": preset, "config": config_to_dict(cfg),
+        "off_the_shelf": off, "paper": PAPER, "rows": rows, "key_rows": key_rows, "table": table,
+        "frames_per_row": exploration[rows[0]]["frames"] if rows else 0,
+        "test": {"images": off["num_images"], "gt_boxes": off["num_gt"]},
+        "exploration": exploration, "labels": labels, "cells": results, "timings": run.timings, "wall_s": round(wall_s, 1),
+        "pictures": [], "out": str(run.out),
+    }
+    doc["pictures"] = pictures(run, rows, list(cfg.columns)) + [str(_bars(doc, run.out / "pictures" / "table1.png").relative_to(run.out))]
+    write_json_atomic(run.out / "table1.json", doc)
+    write_bytes_atomic(run.out / "table1.md", markdown(doc).encode())
+    return doc

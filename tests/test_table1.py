@@ -1,0 +1,123 @@
+"""`lookaround bench table1`: config loading, pooling of test sets, and the whole pipeline on the smallest setting."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lookaround_cli.bench.config import QUICK, RowSpec, Table1Config, load_table1_config
+from lookaround_cli.bench.table1 import resolve_key_rows, run_table1
+from lookaround_cli.bench.table1_report import cell_stats
+from lookaround_cli.errors import InputError
+from lookaround_cli.evaluation.checkpoint_eval import pool_coco
+from lookaround_cli.evaluation.coco_eval import evaluate_boxes
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _coco(cat_ids: dict[str, int], seed: int) -> tuple[dict, list[dict]]:
+    rng = np.random.default_rng(seed)
+    images = [{"id": 10 + i, "file_name": f"rgb/{i:06d}.jpg", "width": 100, "height": 100} for i in range(4)]
+    anns, res = [], []
+    for im in images:
+        for name, cid in cat_ids.items():
+            x, y = rng.uniform(0, 60, 2)
+            anns.append({"id": len(anns) + 1, "image_id": im["id"], "category_id": cid, "bbox": [x, y, 30, 30], "area": 900, "iscrowd": 0})
+            res.append({"image_id": im["id"], "category_id": cid, "bbox": [x + rng.uniform(-8, 8), y, 30, 30], "score": float(rng.uniform())})
+    return {"images": images, "annotations": anns, "categories": [{"id": v, "name": k} for k, v in cat_ids.items()]}, res
+
+
+def test_pool_coco_matches_categories_by_name_and_keeps_the_metric() -> None:
+    a = _coco({"bed": 1, "tv": 2}, 0)
+    b = _coco({"tv": 7, "bed": 9}, 1)  # another dataset with other category ids
+    gt, res = pool_coco([a, b])
+    assert len(gt["images"]) == 8 and len({im["id"] for im in gt["images"]}) == 8
+    assert {c["name"]: c["id"] for c in gt["categories"]} == {"bed": 1, "tv": 2}
+    # reference: the same two datasets written by hand into one file with consistent ids
+    b_ref_gt, b_ref_res = _coco({"tv": 2, "bed": 1}, 1)
+    ref_gt = {"images": a[0]["images"] + [{**im, "id": im["id"] + 100} for im in b_ref_gt["images"]],
+              "annotations": a[0]["annotations"] + [{**x, "id": x["id"] + 100, "image_id": x["image_id"] + 100}
+                                                    for x in b_ref_gt["annotations"]],
+              "categories": a[0]["categories"]}
+    ref_res = a[1] + [{**r, "image_id": r["image_id"] + 100} for r in b_ref_res]
+    pooled, ref = evaluate_boxes(gt, res), evaluate_boxes(ref_gt, ref_res)
+    assert pooled.num_gt == ref.num_gt == 16
+    assert pooled.map50 == pytest.approx(ref.map50, abs=1e-12)
+    assert pooled.map == pytest.approx(ref.map, abs=1e-12)
+    assert 0 < ref.map < 1
+
+
+def test_cell_stats_mean_and_sample_std() -> None:
+    rs = [{"row": "r", "column": "c", "seed": s, "map50": v} for s, v in ((0, 0.10), (1, 0.14), (2, 0.12))]
+    st = cell_stats(rs, "r", "c")
+    assert st["n"] == 3 and st["mean"] == pytest.approx(12.0) and st["std"] == pytest.approx(2.0)
+    assert cell_stats(rs, "r", "other") is None
+
+
+def test_best_baseline_is_the_best_baseline_row() -> None:
+    cfg = Table1Config(rows=(RowSpec("a", "random-goals", baseline=True), RowSpec("b", "frontier", baseline=True),
+                             RowSpec("L", "lookaround")), key_rows=("L", "best-baseline"))
+    res = [{"row": "a", "column": "reconciliation", "seed": 0, "map50": 0.2},
+           {"row": "b", "column": "reconciliation", "seed": 0, "map50": 0.3},
+           {"row": "L", "column": "reconciliation", "seed": 0, "map50": 0.9}]
+    assert resolve_key_rows(cfg, res) == ["L", "b"]
+
+
+def test_config_file_yaml_and_errors(tmp_path: Path) -> None:
+    p = tmp_path / "t.yaml"
+    p.write_text("steps_per_scene: 7\nrows:\n  - {name: RG, policy: random-goals, baseline: true}\n  - frontier\n"
+                 "key_rows: [best-baseline]\nfinetune: {epochs: 1}\n")
+    cfg = load_table1_config(p)
+    assert cfg.steps_per_scene == 7 and [r.name for r in cfg.rows] == ["RG", "frontier"] and cfg.rows[1].baseline
+    assert cfg.finetune["epochs"] == 1 and cfg.finetune["optimizer"] == Table1Config().finetune["optimizer"]
+    p.write_text("colums: [seal]\n")
+    with pytest.raises(InputError, match="unknown option"):
+        load_table1_config(p)
+    p.write_text("explore_scenes: [target:100]\ntest_scenes: [target:100]\n")
+    with pytest.raises(InputError, match="unseen"):
+        load_table1_config(p)
+    p.write_text("columns: [seal, magic]\n")
+    with pytest.raises(InputError, match="magic"):
+        load_table1_config(p)
+
+
+def test_quick_path_produces_a_finite_table_and_resumes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.chdir(ROOT)
+    cfg = dataclasses.replace(
+        QUICK, test_views=4, steps_per_scene=8, rows=(RowSpec("Look Around", "lookaround", stochastic=True),
+                                                     RowSpec("random goals", "random-goals", baseline=True)),
+        seeds=(0, 1), key_rows=("Look Around",), key_columns=("reconciliation",),
+        finetune={**QUICK.finetune, "epochs": 1, "max_steps": 1, "batch_size": 4}, jobs=1)
+    out = tmp_path / "t1"
+    doc = run_table1(cfg, out, log=lambda m: None)
+    for row in ("Look Around", "random goals"):
+        for col in cfg.columns:
+            st = doc["table"][row][col]
+            assert st is not None and math.isfinite(st["mean"]), (row, col)
+    assert doc["table"]["Look Around"]["reconciliation"]["n"] == 2
+    assert doc["table"]["random goals"]["reconciliation"]["n"] == 1
+    assert math.isfinite(doc["off_the_shelf"]["map50"])
+    assert doc["frames_per_row"] == 9
+    md = (out / "table1.md").read_text()
+    assert "| Look Around |" in md and "Off-the-shelf detector" in md
+    saved = json.loads((out / "table1.json").read_text())
+    assert saved["config"]["steps_per_scene"] == 8 and saved["version"]
+    for p in saved["pictures"]:
+        assert (out / p).is_file() and (out / p).stat().st_size > 1000, p
+    # the ground truth of the explored frames came through ingest, and the labels were scored against it
+    lab = saved["labels"]["Look Around"]["reconciliation"]
+    assert lab["labels"] >= 0 and (lab["precision"] is None or 0 <= lab["precision"] <= 1)
+    # resume: nothing is recomputed
+    cell = out / "cells" / "look-around" / "reconciliation" / "seed1" / "result.json"
+    mtime = cell.stat().st_mtime_ns
+    doc2 = run_table1(cfg, out, log=lambda m: None)
+    assert cell.stat().st_mtime_ns == mtime
+    assert doc2["table"] == doc["table"]
+    # another config in the same folder needs --overwrite
+    with pytest.raises(InputError, match="another config"):
+        run_table1(dataclasses.replace(cfg, test_views=5), out, log=lambda m: None)
