@@ -83,10 +83,14 @@ def main() -> None:
     for r in rows:
         lines.append(f"| {r['family']} | {r['map50']:.2f} | {100 * r['map50'] / src:.0f} % | "
                      f"{' / '.join(f'{x:.1f}' for x in r['per_scene_map50'])} | {r['map']:.2f} | {r['gt_boxes']} |")
-    lines += ["", "Every group of target factors alone costs a third or more of the accuracy; all of them together "
-              "(`target`) leave the detector at a few points, where its pseudo-labels are almost all wrong. The "
-              "`shifted` family keeps the source colours and textures and takes everything else from the target "
-              "family: the regime of the paper's COCO detector in Gibson scenes.", ""]
+    by = {r["family"]: r["map50"] for r in rows}
+    lines += ["", f"On the full `target` family the detector keeps {100 * by['target'] / src:.0f} % of its source accuracy "
+              "(a few points of mAP@50), and its pseudo-labels are almost all wrong (class-aware precision about 1 % in "
+              "a quick Table I run): no label-free method can start from there. Colours and textures are the largest "
+              "single factor, then light, camera and noise; furniture shapes alone cost little. The `shifted` family "
+              f"(source colours and textures, everything else from `target`) keeps {100 * by['shifted (Table I)'] / src:.0f} %: "
+              "a detector that is often right and inconsistent across views, the regime of the paper's COCO detector in "
+              "Gibson scenes. Table I explores and tests in it. Scene-to-scene spread is large (see the per-scene column).", ""]
     (res / "domain_gap.md").write_text("\n".join(lines))
     print("\n".join(lines))
 

@@ -313,9 +313,10 @@ _PLAIN = Style(
 
 # A milder domain shift than ``target``: the source family's colours and textures, but target-style
 # furniture shapes and sizes, light, camera and sensor noise. The compact detector trained on source
-# scenes keeps about 45 % of its mAP@50 here (15 against 34, benchmarks/results/domain_gap.md), as a
-# COCO detector does in Habitat scenes in the paper; on ``target`` it keeps about 20 % (7), too little
-# for any label-free method to start from. Table I explores and tests in this family.
+# scenes keeps about half of its mAP@50 here (13.6 against 28.4, benchmarks/results/domain_gap.md),
+# a detector that is often right but inconsistent, as the paper's COCO detector in Gibson scenes; on
+# ``target`` it keeps a third (9.5) and its pseudo-labels are almost all wrong, too little for any
+# label-free method to start from. Table I explores and tests in this family.
 _SHIFTED = dataclasses.replace(
     _SOURCE, name="shifted",
     description="source-style colours and textures with target-style furniture shapes, light, camera and sensor noise",
