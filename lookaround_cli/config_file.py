@@ -37,7 +37,7 @@ def load_config_file(path: Path | str | None, section: str | None = None) -> dic
         else:
             data = json.loads(text)
     except Exception as e:  # TOMLDecodeError, yaml.YAMLError, JSONDecodeError
-        raise InputError(f"{path}: invalid {kind} ({e})") from None
+        raise InputError(f"{path}: invalid {kind} ({' '.join(str(e).split())})") from None
     if not isinstance(data, dict):
         raise InputError(f"{path}: the top level must be a table of options, got {type(data).__name__}")
     if section and isinstance(data.get(section), dict):

@@ -121,3 +121,14 @@ def test_quick_path_produces_a_finite_table_and_resumes(tmp_path: Path, monkeypa
     # another config in the same folder needs --overwrite
     with pytest.raises(InputError, match="another config"):
         run_table1(dataclasses.replace(cfg, test_views=5), out, log=lambda m: None)
+
+
+def test_flags_override_the_file_and_paths_resolve_from_anywhere(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    p = tmp_path / "t.toml"
+    p.write_text('[table1]\nexplore_scenes = ["data_samples/scenes/shifted-seed3"]\ntest_scenes = ["shifted:100"]\n'
+                 '[table1.finetune]\nlr = 0.003\n')
+    monkeypatch.chdir(tmp_path)  # not the checkout: bundled paths are found in the checkout
+    cfg = load_table1_config(p, overrides={"finetune": {"epochs": 4}, "steps_per_scene": 9})
+    assert cfg.finetune["lr"] == 0.003 and cfg.finetune["epochs"] == 4 and cfg.steps_per_scene == 9
+    assert Path(cfg.detector).is_file() and Path(cfg.explore_scenes[0], "scene.json").is_file()
+    assert cfg.test_scenes == ("shifted:100",)

@@ -24,6 +24,18 @@ COLUMN_LOSSES = {"self-training": (False, False), "seal": (False, False), "recon
                  "ground-truth": (False, False)}
 #: The row name that stands for "the best baseline row" in ``key_rows``.
 BEST_BASELINE = "best-baseline"
+#: The source checkout (``data_samples/``, ``policies/``): relative paths not found in the current
+#: directory are looked up here, so the bundled presets run from anywhere.
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+
+def resolve_path(path: str) -> str:
+    """``path`` as given when it exists (or is not a path), else relative to :data:`REPO_ROOT` if it exists there."""
+    p = Path(path)
+    if p.is_absolute() or p.exists():
+        return path
+    alt = REPO_ROOT / p
+    return str(alt) if alt.exists() else path  # generator specs (shifted:300) never exist as files
 
 
 @dataclass(frozen=True)
@@ -131,7 +143,14 @@ class Table1Config:
         if self.steps_per_scene < 1 or self.test_views < 1 or self.jobs < 1:
             raise InputError("table1: steps_per_scene, test_views and jobs must be >= 1")
         if not Path(self.detector).is_file() and self.detector.upper() != "DEFAULT":
-            raise InputError(f"table1 detector: {self.detector} not found (the off-the-shelf checkpoint)")
+            raise InputError(f"table1 detector: {self.detector} not found (the off-the-shelf checkpoint; relative paths "
+                             "are looked up in the current directory, then in the lookaround checkout)")
+
+    def resolved(self) -> "Table1Config":
+        """A copy with the detector and scene-folder paths resolved (:func:`resolve_path`)."""
+        return dataclasses.replace(self, detector=resolve_path(self.detector),
+                                   explore_scenes=tuple(resolve_path(s) for s in self.explore_scenes),
+                                   test_scenes=tuple(resolve_path(s) for s in self.test_scenes))
 
     def rows_by_name(self) -> dict[str, RowSpec]:
         return {r.name: r for r in self.rows}
@@ -171,7 +190,13 @@ def load_table1_config(path: Path | str | None, base: Table1Config = Table1Confi
         InputError: unknown keys or inconsistent values.
     """
     values = load_config_file(path, "table1") if path is not None else {}
-    values.update({k: v for k, v in (overrides or {}).items() if v is not None})
+    for k, v in (overrides or {}).items():
+        if v is None:
+            continue
+        if k == "finetune" and isinstance(values.get("finetune"), dict):
+            values["finetune"] = {**values["finetune"], **v}
+        else:
+            values[k] = v
     if "rows" in values:
         values["rows"] = _rows_from(values["rows"])
     if "finetune" in values:
@@ -182,7 +207,7 @@ def load_table1_config(path: Path | str | None, base: Table1Config = Table1Confi
         if k in values:
             v = values[k]
             values[k] = tuple(v) if isinstance(v, (list, tuple)) else (v,)
-    cfg = apply_to_dataclass(base, values, f"{path or 'table1'}")
+    cfg = apply_to_dataclass(base, values, f"{path or 'table1'}").resolved()
     cfg.validate()
     return cfg
 

@@ -33,16 +33,12 @@ def table1_cmd(
     Each cell runs explore -> ingest -> detect -> label -> finetune -> eval; writes table1.md, table1.json,
     per-cell reports and pictures into --out.
     """
-    import dataclasses
-
     from lookaround_cli.bench.config import QUICK, Table1Config, load_table1_config
     from lookaround_cli.bench.table1 import run_table1
 
     base = QUICK if quick else Table1Config()
-    cfg = load_table1_config(config, base, {"steps_per_scene": steps, "test_views": test_views, "jobs": jobs, "detector": detector})
-    if epochs is not None:
-        cfg = dataclasses.replace(cfg, finetune={**cfg.finetune, "epochs": epochs})
-    cfg.validate()
+    cfg = load_table1_config(config, base, {"steps_per_scene": steps, "test_views": test_views, "jobs": jobs, "detector": detector,
+                                            "finetune": None if epochs is None else {"epochs": epochs}})
     t0 = time.time()
 
     def log(msg: str) -> None:
