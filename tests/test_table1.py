@@ -87,14 +87,14 @@ def test_config_file_yaml_and_errors(tmp_path: Path) -> None:
 
 
 def test_quick_path_produces_a_finite_table_and_resumes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.chdir(ROOT)
+    monkeypatch.chdir(tmp_path)  # a relative --out, away from the checkout (bundled paths still resolve)
     cfg = dataclasses.replace(
-        QUICK, test_views=4, steps_per_scene=8, rows=(RowSpec("Look Around", "lookaround", stochastic=True),
+        load_table1_config(None, QUICK), test_views=4, steps_per_scene=8, rows=(RowSpec("Look Around", "lookaround", stochastic=True),
                                                      RowSpec("random goals", "random-goals", baseline=True)),
         seeds=(0, 1), key_rows=("Look Around",), key_columns=("reconciliation",),
         finetune={**QUICK.finetune, "epochs": 1, "max_steps": 1, "batch_size": 4}, jobs=1)
+    doc = run_table1(cfg, "t1", log=lambda m: None)
     out = tmp_path / "t1"
-    doc = run_table1(cfg, out, log=lambda m: None)
     for row in ("Look Around", "random goals"):
         for col in cfg.columns:
             st = doc["table"][row][col]
@@ -109,13 +109,16 @@ def test_quick_path_produces_a_finite_table_and_resumes(tmp_path: Path, monkeypa
     assert saved["config"]["steps_per_scene"] == 8 and saved["version"]
     for p in saved["pictures"]:
         assert (out / p).is_file() and (out / p).stat().st_size > 1000, p
+    for r in saved["cells"]:
+        assert (out / r["report"]).is_file(), r["report"]
+    assert (out / "rows/look-around/seed0/data/shifted-seed3/labels/reconciliation.summary.json").is_file()
     # the ground truth of the explored frames came through ingest, and the labels were scored against it
     lab = saved["labels"]["Look Around"]["reconciliation"]
-    assert lab["labels"] >= 0 and (lab["precision"] is None or 0 <= lab["precision"] <= 1)
+    assert lab["labels"] > 0 and 0 <= lab["precision"] <= 1
     # resume: nothing is recomputed
     cell = out / "cells" / "look-around" / "reconciliation" / "seed1" / "result.json"
     mtime = cell.stat().st_mtime_ns
-    doc2 = run_table1(cfg, out, log=lambda m: None)
+    doc2 = run_table1(cfg, "t1", log=lambda m: None)
     assert cell.stat().st_mtime_ns == mtime
     assert doc2["table"] == doc["table"]
     # another config in the same folder needs --overwrite

@@ -71,7 +71,8 @@ class Table1Run:
 
     def __init__(self, cfg: Table1Config, out: Path | str, log: Log = print, bar: Callable[..., Any] | None = None) -> None:
         self.cfg = cfg
-        self.out = Path(out)
+        # absolute: the label and training code read relative label paths against the dataset folder
+        self.out = Path(out).resolve()
         self.log = log
         self.bar = bar
         self.scene_cache = self.out / "scenes"
@@ -322,10 +323,19 @@ def run_cells(run: Table1Run, cells: list[Cell], test_sets: list[Path], on_done:
         with ProcessPoolExecutor(max_workers=min(run.cfg.jobs, len(todo)), mp_context=get_context("spawn")) as pool:
             futs = {pool.submit(run_cell, a): a for a in todo}
             run.log(f"fine-tune: {len(todo)} cells, {min(run.cfg.jobs, len(todo))} at a time")
+            failed = []
             for f in as_completed(futs):
-                r = f.result()
+                try:
+                    r = f.result()
+                except Exception as e:  # the other cells still finish; a rerun retries this one
+                    cell = " / ".join(map(str, futs[f]["cell"]))
+                    run.log(f"  {cell}: failed: {e}")
+                    failed.append((cell, e))
+                    continue
                 on_done(r)
                 results.append(r)
+            if failed:
+                raise failed[0][1]
     finally:
         if env_threads is None:
             os.environ.pop("OMP_NUM_THREADS", None)

@@ -88,17 +88,11 @@ def markdown(doc: dict[str, Any]) -> str:
             pr.append("-" if not q or q["precision"] is None else f"{100 * q['precision']:.0f} / {100 * (q['recall'] or 0):.0f} ({q['labels']})")
         lines.append(f"| {row} | {e.get('frames', '-')} | {e.get('disagreement', float('nan')):.0f} | "
                      f"{e.get('explored_m2', float('nan')):.1f} | {e.get('path_m', float('nan')):.1f} | " + " | ".join(pr) + " |")
-    def rel(p: str) -> str:
-        try:
-            return str(Path(p).resolve().relative_to(Path(doc["out"]).resolve()))
-        except ValueError:
-            return p
-
     lines += ["", "## Per cell", "", "| row | column | seed | mAP@50 | mAP@[.5:.95] | train images/s | steps | report |",
               "|---|---|---:|---:|---:|---:|---:|---|"]
     for r in sorted(doc["cells"], key=lambda r: (doc["rows"].index(r["row"]), cols.index(r["column"]), r["seed"])):
         lines.append(f"| {r['row']} | {r['column']} | {r['seed']} | {100 * r['map50']:.2f} | {100 * r['map']:.2f} | "
-                     f"{r['train']['images_per_s']:.2f} | {r['train']['steps']} | `{rel(r['report'])}` |")
+                     f"{r['train']['images_per_s']:.2f} | {r['train']['steps']} | `{r['report']}` |")
     lines += ["", "## Pictures", ""] + [f"- `{p}`" for p in doc["pictures"]]
     lines += ["", f"Preset `{doc['preset']}`, lookaround {doc['version']}, wall time {doc['wall_s'] / 60:.1f} min "
               f"(stages: {', '.join(f'{k} {v:.0f} s' for k, v in doc['timings'].items())}). "
@@ -192,6 +186,14 @@ def pictures(run: Any, rows: list[str], columns: list[str]) -> list[str]:
     return [str(p.relative_to(run.out)) for p in out if p is not None]
 
 
+def _relative(path: str, root: Path) -> str:
+    """``path`` relative to the run folder when it is inside it (outputs stay valid when the folder moves)."""
+    try:
+        return str(Path(path).resolve().relative_to(root.resolve()))
+    except ValueError:
+        return path
+
+
 def write_outputs(run: Any, off: dict, results: list[dict], explore_stats: dict, label_stats: dict, key_rows: list[str],
                   preset: str, wall_s: float) -> dict[str, Any]:
     """Write ``table1.json``, ``table1.md`` and ``pictures/``; returns the JSON document."""
@@ -199,6 +201,8 @@ def write_outputs(run: Any, off: dict, results: list[dict], explore_stats: dict,
     rows = [r.name for r in cfg.rows]
     seed = cfg.seeds[0]
     table = {r: {c: cell_stats(results, r, c) for c in cfg.columns} for r in rows}
+    results = [{**r, **{k: _relative(r[k], run.out) for k in ("report", "model") if k in r}} for r in results]
+    off = {**off, "report": _relative(off.get("report", ""), run.out)}
     exploration = {}
     for r in rows:
         summ = explore_stats.get(r, {}).get(seed, [])
@@ -219,7 +223,7 @@ def write_outputs(run: Any, off: dict, results: list[dict], explore_stats: dict,
         "frames_per_row": exploration[rows[0]]["frames"] if rows else 0,
         "test": {"images": off["num_images"], "gt_boxes": off["num_gt"]},
         "exploration": exploration, "labels": labels, "cells": results, "timings": run.timings, "wall_s": round(wall_s, 1),
-        "pictures": [], "out": str(run.out),
+        "pictures": [],
     }
     doc["pictures"] = pictures(run, rows, list(cfg.columns)) + [str(_bars(doc, run.out / "pictures" / "table1.png").relative_to(run.out))]
     write_json_atomic(run.out / "table1.json", doc)
