@@ -345,7 +345,7 @@ def run_cells(run: Table1Run, cells: list[Cell], test_sets: list[Path], on_done:
 
 
 def run_table1(cfg: Table1Config, out: Path | str, overwrite: bool = False, log: Log = print,
-               preset: str = "custom", bar: Callable[..., Any] | None = None) -> dict[str, Any]:
+               preset: str = "custom", bar: Callable[..., Any] | None = None, command: str | None = None) -> dict[str, Any]:
     """Run (or resume) the whole experiment and write ``table1.json``, ``table1.md`` and the pictures.
 
     Args:
@@ -355,6 +355,7 @@ def run_table1(cfg: Table1Config, out: Path | str, overwrite: bool = False, log:
         log: progress lines.
         preset: name of the preset (recorded).
         bar: progress-bar factory ``bar(description, unit)`` -> context yielding ``update(done, total)``.
+        command: the command line (recorded).
 
     Returns:
         The ``table1.json`` document.
@@ -402,7 +403,16 @@ def run_table1(cfg: Table1Config, out: Path | str, overwrite: bool = False, log:
             collect(r, s, cfg.key_columns)
     if extra:
         results += run_cells(run, extra, test_sets, done)
-    doc = write_outputs(run, off, results, explore_stats, label_stats, key_rows, preset, time.time() - t_start)
+    # wall and stage times add up over the invocations that built this folder (a resumed run counts them all)
+    tpath = run.out / "timings.json"
+    acc = json.loads(tpath.read_text()) if tpath.is_file() else {"wall_s": 0.0, "stages": {}, "invocations": 0}
+    acc["wall_s"] = round(acc["wall_s"] + time.time() - t_start, 1)
+    acc["invocations"] = int(acc.get("invocations", 0)) + 1
+    for k, v in run.timings.items():
+        acc["stages"][k] = round(acc["stages"].get(k, 0.0) + v, 1)
+    write_json_atomic(tpath, acc)
+    run.timings = acc["stages"]
+    doc = write_outputs(run, off, results, explore_stats, label_stats, key_rows, preset, acc["wall_s"], command)
     return doc
 
 

@@ -52,7 +52,7 @@ def markdown(doc: dict[str, Any]) -> str:
     cfg = doc["config"]
     cols = cfg["columns"]
     lines = ["# Table I on the lookaround simulator", "",
-             f"Box mAP@50 (%) on {doc['test']['images']} views of {len(cfg['test_scenes'])} unseen target-style scenes "
+             f"Box mAP@50 (%) on {doc['test']['images']} views of {len(cfg['test_scenes'])} unseen test scenes "
              f"({', '.join(cfg['test_scenes'])}; {doc['test']['gt_boxes']} ground-truth boxes) of the off-the-shelf "
              f"detector fine-tuned on the frames each policy collected in {', '.join(cfg['explore_scenes'])} "
              f"({doc['frames_per_row']} frames per row), labelled by each method.", "",
@@ -94,10 +94,10 @@ def markdown(doc: dict[str, Any]) -> str:
         lines.append(f"| {r['row']} | {r['column']} | {r['seed']} | {100 * r['map50']:.2f} | {100 * r['map']:.2f} | "
                      f"{r['train']['images_per_s']:.2f} | {r['train']['steps']} | `{r['report']}` |")
     lines += ["", "## Pictures", ""] + [f"- `{p}`" for p in doc["pictures"]]
-    lines += ["", f"Preset `{doc['preset']}`, lookaround {doc['version']}, wall time {doc['wall_s'] / 60:.1f} min "
-              f"(stages: {', '.join(f'{k} {v:.0f} s' for k, v in doc['timings'].items())}). "
-              "Command: `lookaround bench table1" + (" --quick" if doc["preset"] == "quick" else "") + "`; "
-              "every number and the resolved config are in `table1.json`.", ""]
+    stages = ", ".join(f"{k} {v:.0f} s" for k, v in doc["timings"].items())
+    lines += ["", f"Preset `{doc['preset']}`, lookaround {doc['version']}, wall time {doc['wall_s'] / 60:.1f} min over all "
+              f"invocations that built this folder{f' (single-process stages: {stages}; the rest is fine-tuning and evaluation)' if stages else ''}. "
+              f"Command: `{doc['command']}`; every number and the resolved config are in `table1.json`.", ""]
     return "\n".join(lines)
 
 
@@ -147,7 +147,7 @@ def _bars(doc: dict[str, Any], path: Path) -> Path:
         ax.bar(np.arange(len(cols)) + (i - (len(rows) - 1) / 2) * w, m, w, yerr=s, label=row, capsize=3)
     ax.axhline(100 * doc["off_the_shelf"]["map50"], color="k", ls="--", lw=1, label="off-the-shelf")
     ax.set_xticks(np.arange(len(cols)), [c.replace("-", " ") for c in cols])
-    ax.set_ylabel("mAP@50 (%) on unseen target scenes")
+    ax.set_ylabel("mAP@50 (%) on the unseen test scenes")
     ax.legend(fontsize=8)
     ax.grid(axis="y", alpha=0.3)
     buf = io.BytesIO()
@@ -195,7 +195,7 @@ def _relative(path: str, root: Path) -> str:
 
 
 def write_outputs(run: Any, off: dict, results: list[dict], explore_stats: dict, label_stats: dict, key_rows: list[str],
-                  preset: str, wall_s: float) -> dict[str, Any]:
+                  preset: str, wall_s: float, command: str | None = None) -> dict[str, Any]:
     """Write ``table1.json``, ``table1.md`` and ``pictures/``; returns the JSON document."""
     cfg = run.cfg
     rows = [r.name for r in cfg.rows]
@@ -223,7 +223,7 @@ def write_outputs(run: Any, off: dict, results: list[dict], explore_stats: dict,
         "frames_per_row": exploration[rows[0]]["frames"] if rows else 0,
         "test": {"images": off["num_images"], "gt_boxes": off["num_gt"]},
         "exploration": exploration, "labels": labels, "cells": results, "timings": run.timings, "wall_s": round(wall_s, 1),
-        "pictures": [],
+        "pictures": [], "command": command or "lookaround bench table1" + (" --quick" if preset == "quick" else ""),
     }
     doc["pictures"] = pictures(run, rows, list(cfg.columns)) + [str(_bars(doc, run.out / "pictures" / "table1.png").relative_to(run.out))]
     write_json_atomic(run.out / "table1.json", doc)

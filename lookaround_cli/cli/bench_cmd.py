@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import shlex
+import sys
 import time
 from pathlib import Path
 from typing import Optional
@@ -28,7 +30,7 @@ def table1_cmd(
     detector: Optional[str] = typer.Option(None, "--detector", help="The off-the-shelf detector checkpoint."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Start again when --out holds a run of another config."),
 ) -> None:
-    """Reproduce the paper's Table I: exploration policies x perception methods, mAP@50 on unseen target scenes.
+    """Reproduce the paper's Table I: exploration policies x perception methods, mAP@50 on unseen test scenes.
 
     Each cell runs explore -> ingest -> detect -> label -> finetune -> eval; writes table1.md, table1.json,
     per-cell reports and pictures into --out.
@@ -45,8 +47,8 @@ def table1_cmd(
         console.print(f"[dim]{time.strftime('%H:%M:%S')} {time.time() - t0:6.0f} s[/] {msg}")
 
     doc = run_table1(cfg, out, overwrite=overwrite, log=log, preset="quick" if quick else ("config" if config else "full"),
-                     bar=lambda d, u: progress_bar(d, unit=u))
-    t = Table(title=f"Table I: mAP@50 (%) on unseen target scenes; off-the-shelf {100 * doc['off_the_shelf']['map50']:.2f}")
+                     bar=lambda d, u: progress_bar(d, unit=u), command="lookaround " + " ".join(shlex.quote(a) for a in sys.argv[1:]))
+    t = Table(title=f"Table I: mAP@50 (%) on the unseen test scenes; off-the-shelf {100 * doc['off_the_shelf']['map50']:.2f}")
     t.add_column("exploration policy")
     for c in cfg.columns:
         t.add_column(c, justify="right")
