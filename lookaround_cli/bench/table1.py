@@ -55,10 +55,6 @@ class Cell:
     column: str
     seed: int
 
-    @property
-    def key(self) -> str:
-        return f"{self.row} / {self.column} / seed {self.seed}"
-
 
 class Table1Run:
     """State and stages of one Table I run in ``out``.
@@ -145,8 +141,8 @@ class Table1Run:
             out.append(d)
         return out
 
-    def explore(self, row: str, seed: int) -> list[Path]:
-        """Explore every explore scene with the row's policy, ingest, detect; returns the datasets."""
+    def explore(self, row: str, seed: int) -> None:
+        """Explore every explore scene with the row's policy, then ingest and detect (what is done is skipped)."""
         from lookaround_cli.io.dataset import Dataset
         from lookaround_cli.io.ingest import IngestRequest, run_ingest
         from lookaround_cli.policy.config import DetectorConfig, ExplorerConfig
@@ -157,7 +153,6 @@ class Table1Run:
         det_spec = self.cfg.detector if self.cfg.explore_detector == "detector" else "gt-noisy"
         ex = ExplorerConfig(goal_interval=self.cfg.goal_interval, episode_steps=self.cfg.steps_per_scene,
                             detector=DetectorConfig(spec=det_spec, cache=True))
-        datasets = []
         for j, scene_spec in enumerate(self.cfg.explore_scenes):
             log_dir, data_dir = self.log_dir(row, seed, scene_spec), self.data_dir(row, seed, scene_spec)
             if not (log_dir / "explore" / "summary.json").is_file():
@@ -177,8 +172,6 @@ class Table1Run:
                     run_ingest(IngestRequest(sources=[log_dir], out=data_dir, overwrite=True), progress=update)
                 self._time("ingest", t0)
             self._detect(Dataset(data_dir))
-            datasets.append(data_dir)
-        return datasets
 
     def _detector(self) -> Any:
         from lookaround_cli.detection.config import InferenceConfig

@@ -101,13 +101,6 @@ def markdown(doc: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _read_png(path: Path) -> np.ndarray:
-    import cv2
-
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    return img[..., ::-1]
-
-
 def _panel(images: list[tuple[str, Path]], path: Path, title: str) -> Path | None:
     """Images side by side with titles, as one PNG."""
     images = [(t, p) for t, p in images if p.is_file()]
@@ -116,7 +109,9 @@ def _panel(images: list[tuple[str, Path]], path: Path, title: str) -> Path | Non
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    pics = [_read_png(p) for _, p in images]
+    from lookaround_cli.io.dataset import read_rgb
+
+    pics = [read_rgb(p) for _, p in images]
     h = 5.0 if max(im.shape[1] / im.shape[0] for im in pics) < 1.6 else 3.6
     fig = Figure(figsize=(max(4.0, sum(h * im.shape[1] / im.shape[0] for im in pics) + 0.3 * len(pics)), h + 0.8))
     FigureCanvasAgg(fig)
