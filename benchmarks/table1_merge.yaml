@@ -35,3 +35,5 @@ finetune:                     # the same recipe for every cell (TrainConfig keys
 jobs: 2
 label:                        # our addition: merge touching instances that the same detections cover
   merge_codetected: true
+  min_view_support: null      # as committed: before the view-support filter and the floor clearance
+  floor_clearance: null

@@ -53,6 +53,11 @@ def test_label_cli_methods_and_out_outside_dataset(small_ds: Path, tmp_path: Pat
     out2 = tmp_path / "seal.json"
     assert main(["label", str(small_ds), "-d", "gt", "-m", "seal", "--out", str(out2)]) == 0
     assert (tmp_path / "seal_maps" / "voxels_class.ply").is_file()
+    rows = json.loads((tmp_path / "seal_maps" / "instances.json").read_text())["instances"]
+    assert rows and all(0.3 <= r["view_support"] <= 1 for r in rows)  # gt detections support every instance
+    out3 = tmp_path / "all.json"
+    assert main(["label", str(small_ds), "-d", "gt", "--min-view-support", "0", "--out", str(out3), "--no-artefacts"]) == 0
+    assert json.loads(out3.read_text())["info"]["config"]["min_view_support"] == 0.0
 
 
 def test_label_cli_errors(small_ds: Path, capsys) -> None:

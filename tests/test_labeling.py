@@ -118,7 +118,9 @@ def test_frames_without_detections_still_get_labels(scene_ds: Path, tmp_path: Pa
 @pytest.mark.parametrize("merge", [False, True], ids=["paper-rule", "codetection-merge"])
 def test_view_dependent_noise_is_reconciled(scene_ds: Path, tmp_path: Path, merge: bool) -> None:
     ds = Dataset(scene_ds)
-    res = run_label(ds, "gt-noisy:1", tmp_path / "rec.json", dataclasses.replace(NOART, merge_codetected=merge))
+    # the paper-rule case is the paper's map alone: no view-support filter, no floor clearance
+    paper = {} if merge else {"min_view_support": None, "floor_clearance": None}
+    res = run_label(ds, "gt-noisy:1", tmp_path / "rec.json", dataclasses.replace(NOART, merge_codetected=merge, **paper))
     gt = GroundTruth.load(ds, res.coco["info"]["config"]["classes"])
     src = open_source(ds, "gt-noisy:1", None, gt=gt)
     raw = [(i, list(zip(d.masks, d.labels))) for i in range(len(ds)) for d in [src.get(i)]]

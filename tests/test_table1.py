@@ -124,6 +124,16 @@ def test_quick_path_produces_a_finite_table_and_resumes(tmp_path: Path, monkeypa
     # another config in the same folder needs --overwrite
     with pytest.raises(InputError, match="another config"):
         run_table1(dataclasses.replace(cfg, test_views=5), out, log=lambda m: None)
+    # so does a change of the resolved label config (config.json records it, defaults included)
+    rec = json.loads((out / "config.json").read_text())["label"]["reconciliation"]
+    assert rec["min_view_support"] == 0.3 and rec["floor_clearance"] == 0.1
+    from lookaround_cli.bench.table1 import Table1Run
+    from lookaround_cli.labeling.config import LabelConfig
+
+    # (as after an upgrade that changed a default)
+    monkeypatch.setattr(Table1Run, "label_config", lambda self, m: LabelConfig(method=m, min_view_support=0.5))
+    with pytest.raises(InputError, match="another config"):
+        run_table1(cfg, out, log=lambda m: None)
 
 
 def test_flags_override_the_file_and_paths_resolve_from_anywhere(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:

@@ -95,15 +95,29 @@ class Table1Run:
         return self.bar(description, unit) if self.bar is not None else nullcontext(None)
 
     # ------------------------------------------------------------------ stages
+    def label_config(self, method: str) -> Any:
+        """The resolved :class:`LabelConfig` of one perception column."""
+        from lookaround_cli.config_file import apply_to_dataclass
+        from lookaround_cli.labeling.config import LabelConfig
+
+        return apply_to_dataclass(LabelConfig(method=method), dict(self.cfg.label), "table1 label")
+
+    def config_doc(self) -> dict[str, Any]:
+        """What ``config.json`` records: the run's config and the resolved label config of each
+        map column (so that a changed label default is a changed config, not a silent reuse)."""
+        label = {c: self.label_config(c).to_dict() for c in self.cfg.columns if c != "ground-truth"}
+        return {"format": FORMAT, "version": __version__, "config": json.loads(json.dumps(config_to_dict(self.cfg))),
+                "label": json.loads(json.dumps(label))}
+
     def prepare(self, overwrite: bool) -> None:
         """Create ``out`` (or check that it holds a run of the same config, to resume it)."""
         cfg_path = self.out / "config.json"
-        doc = {"format": FORMAT, "version": __version__, "config": json.loads(json.dumps(config_to_dict(self.cfg)))}
+        doc = self.config_doc()
         if self.out.exists() and any(not p.name.startswith(".") for p in self.out.iterdir()):
             if not cfg_path.is_file():
                 raise InputError(f"{self.out}: exists and is not a table1 output folder; choose another --out")
             old = json.loads(cfg_path.read_text())
-            if old.get("config") != doc["config"]:
+            if old.get("config") != doc["config"] or old.get("label") != doc["label"]:
                 if not overwrite:
                     raise InputError(f"{self.out}: holds a table1 run with another config; pass --overwrite to "
                                      "start again, or another --out")
@@ -194,9 +208,7 @@ class Table1Run:
 
     def label(self, row: str, seed: int, columns: tuple[str, ...]) -> dict[str, dict[str, Any]]:
         """Pseudo-labels of every needed method on every dataset of the row; returns their summaries."""
-        from lookaround_cli.labeling.config import LabelConfig
         from lookaround_cli.labeling.pipeline import run_label
-        from lookaround_cli.config_file import apply_to_dataclass
 
         out: dict[str, dict[str, Any]] = {}
         for col in columns:
@@ -209,8 +221,7 @@ class Table1Run:
                 summ = lab.with_name(f"{col}.summary.json")
                 if not lab.is_file() or not summ.is_file():
                     t0 = time.time()
-                    cfg = apply_to_dataclass(LabelConfig(method=col), dict(self.cfg.label), "table1 label")
-                    run_label(d, "offtheshelf", lab, cfg, overwrite=True)
+                    run_label(d, "offtheshelf", lab, self.label_config(col), overwrite=True)
                     self._time("label", t0)
                 per_scene[scene_spec] = json.loads(summ.read_text()) if summ.is_file() else {}
             out[col] = per_scene

@@ -27,6 +27,10 @@ def label(
     merge_codetected: Optional[bool] = typer.Option(
         None, "--merge-codetected/--no-merge-codetected",
         help="Merge touching instances covered by the same detections (our addition; default off = the paper's same-class components)."),
+    min_view_support: Optional[float] = typer.Option(
+        None, "--min-view-support", min=0.0, max=1.0,
+        help="Drop 3D instances that a detection overlaps in fewer than this share of the frames they project into "
+             "(our addition; default 0.3; 0 keeps every instance, as the paper)."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing output."),
 ) -> None:
     """Turn detections into 3D-consistent pseudo-labels (COCO JSON) through the semantic voxel map."""
@@ -42,7 +46,9 @@ def label(
         changes["artefacts"] = False
     if merge_codetected is not None:
         changes["merge_codetected"] = merge_codetected
-    cfg = cfg.updated(changes, "--method/--no-artefacts/--merge-codetected")
+    if min_view_support is not None:
+        changes["min_view_support"] = min_view_support
+    cfg = cfg.updated(changes, "--method/--no-artefacts/--merge-codetected/--min-view-support")
     # A path the user types is relative to the working directory; the default lives in the dataset.
     out_path = out.resolve() if out is not None else ds.root / "labels" / f"{cfg.method}.json"
     with progress_bar("label", unit="frames") as update:

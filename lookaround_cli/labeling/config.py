@@ -68,6 +68,19 @@ class LabelConfig:
             probabilities over object classes, default) or ``"max"`` (the paper's highest-score rule).
         merge_min_ratio: touching instances merge when the detections covering both are at least
             this fraction of the detections covering the less-covered one (and at least 2).
+        floor_clearance: voxels less than this height (m) above the floor are not object voxels
+            (None: keep them). The floor height is the dataset's ``floor_z`` metadata when present,
+            else estimated for each map from the frames' depth (the 10th percentile over frames of each frame's 2nd-percentile point height; the world
+            frame is z up, DESIGN.md). Our addition, not the paper's: masks that bleed onto the floor
+            and detections of floor patterns otherwise become floor-sized instances, and they join
+            every object standing on the floor into one component.
+        min_view_support: instances whose view support is lower are dropped (None: keep all). The
+            support is the fraction of the frames an instance is projected into in which a map
+            detection of any class overlaps its projected box with IoU >= ``support_iou`` (see
+            :mod:`lookaround_cli.labeling.support`). Our addition, not the paper's: it keeps the
+            objects the detector agrees on across views and drops one-off mistakes and mask bleed,
+            which the projection would otherwise copy into every view.
+        support_iou: box IoU at which a detection supports a projection (our choice: 0.3).
         gt_confidence: probability of the true class of ``--detections gt`` detections (the
             rest goes to background; 1.0 = one-hot).
         noise: keyword arguments of :class:`lookaround_cli.mapping.noise.ViewDependentNoise` for
@@ -94,6 +107,9 @@ class LabelConfig:
     merge_codetected: bool = False
     merge_rule: Literal["mean", "max"] = "mean"
     merge_min_ratio: float = 0.5
+    floor_clearance: float | None = 0.10
+    min_view_support: float | None = 0.3
+    support_iou: float = 0.3
     gt_confidence: float = 1.0
     noise: dict[str, Any] = field(default_factory=dict)
     depth_cache_mb: int = 512
@@ -112,6 +128,12 @@ class LabelConfig:
         for name in ("depth_tolerance", "depth_tolerance_rel", "min_area", "near", "map_score_threshold"):
             if getattr(self, name) < 0:
                 raise InputError(f"{name} must be >= 0, got {getattr(self, name)}")
+        if self.floor_clearance is not None and self.floor_clearance < 0:
+            raise InputError(f"floor_clearance must be >= 0 m or None, got {self.floor_clearance}")
+        if self.min_view_support is not None and not 0 <= self.min_view_support <= 1:
+            raise InputError(f"min_view_support must be in [0, 1] or None, got {self.min_view_support}")
+        if not 0 < self.support_iou <= 1:
+            raise InputError(f"support_iou must be in (0, 1], got {self.support_iou}")
         if self.merge_rule not in ("mean", "max"):
             raise InputError(f"merge_rule must be 'mean' or 'max', got {self.merge_rule!r}")
         if not 0 < self.merge_min_ratio <= 1:

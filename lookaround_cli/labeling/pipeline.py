@@ -40,6 +40,7 @@ from lookaround_cli.labeling.consolidate import CoDetections, codetection_groups
 from lookaround_cli.labeling.projection import FrameProjection, RenderSet, project_frame
 from lookaround_cli.labeling.sources import GT_NAMES, DetectionSource, GroundTruth, open_source, parse_source_name
 from lookaround_cli.labeling.summary import LabelSummary
+from lookaround_cli.labeling.support import ViewSupport
 from lookaround_cli.mapping.detections import FrameDetections, boxes_from_masks
 from lookaround_cli.mapping.disagreement import instance_disagreement, topdown_disagreement
 from lookaround_cli.mapping.instances import Instances, extract_instances
@@ -69,6 +70,9 @@ class GroupResult:
         disagreement: (U,) instance entropies (nats).
         id_offset: dataset-wide id of the group's instance 0.
         reward: total of the top-down disagreement map.
+        floor_z: estimated floor height (m, world z; None for self-training).
+        view_support: (U,) view support of the kept instances (None when not computed; see
+            :mod:`lookaround_cli.labeling.support`).
         artefacts: name -> file.
     """
 
@@ -79,6 +83,8 @@ class GroupResult:
     disagreement: np.ndarray | None = None
     id_offset: int = 0
     reward: float = 0.0
+    floor_z: float | None = None
+    view_support: np.ndarray | None = None
     artefacts: dict[str, str] = field(default_factory=dict)
 
 
@@ -147,6 +153,14 @@ def _sample_frames(n: int, k: int) -> set[int]:
     if k <= 0 or n == 0:
         return set()
     return {int(i) for i in np.unique(np.round(np.linspace(0, n - 1, min(k, n))).astype(int))}
+
+
+def _floor_height(ds: Dataset, z_lows: list[float]) -> float:
+    """Floor height (m, world z): the dataset's ``floor_z`` metadata when it has one, else estimated."""
+    given = ds.meta.get("floor_z")
+    if isinstance(given, (int, float)) and np.isfinite(given):
+        return float(given)
+    return _estimate_floor(z_lows)
 
 
 def _estimate_floor(z_lows: list[float]) -> float:
@@ -246,9 +260,10 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
     threshold = cfg.map_score_threshold if cfg.uses_map else cfg.self_training_threshold
     results: list[GroupResult] = []
     next_instance = 1
-    merged = 0
-    total = len(ds) * (2 if cfg.uses_map else 1)
-    done_map = done_proj = 0
+    merged = dropped = 0
+    support_pass = cfg.uses_map and cfg.min_view_support is not None
+    total = len(ds) * ((3 if support_pass else 2) if cfg.uses_map else 1)
+    done_map = done_support = done_proj = 0
     try:
         for g in groups:
             gr = GroupResult(g.name, g.frames)
@@ -304,41 +319,71 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
                     t0 = time.perf_counter()
                     codet.add_frame(depth, ds.intrinsics(i), ds.records[i].T_world_cam, used)
                     timer.add("codetection_s", time.perf_counter() - t0)
-                if want_art:
-                    z_lows.append(_frame_low_height(depth, ds.intrinsics(i), ds.records[i].T_world_cam))
+                z_lows.append(_frame_low_height(depth, ds.intrinsics(i), ds.records[i].T_world_cam))
                 done_map += 1
                 if progress:
-                    progress("map", done_map + done_proj, total)
+                    progress("map", done_map + done_support + done_proj, total)
             t0 = time.perf_counter()
-            inst = extract_instances(vmap)
+            floor_z = _floor_height(ds, z_lows)
+            gr.floor_z = floor_z
+            inst = extract_instances(vmap, min_height=None if cfg.floor_clearance is None
+                                     else floor_z + cfg.floor_clearance)
             if codet is not None:
                 grouping = codetection_groups(inst, *codet.arrays(), min_ratio=cfg.merge_min_ratio)
                 inst = merge_instances(vmap, inst, grouping.groups, cfg.merge_rule)
                 merged += grouping.merges
-            ent = instance_disagreement(inst)
-            gr.vmap, gr.instances, gr.disagreement, gr.id_offset = vmap, inst, ent, next_instance
-            gr.reward = topdown_disagreement(inst, ent, cell=cfg.map.topdown_cell).total() if len(inst) else 0.0
-            ids = np.arange(len(inst), dtype=np.int64) + next_instance
-            next_instance += len(inst)
+            # The map's disagreement (the paper's reward) is over all of its instances.
+            gr.reward = topdown_disagreement(inst, instance_disagreement(inst), cell=cfg.map.topdown_cell).total() \
+                if len(inst) else 0.0
             rs = RenderSet.from_instances(inst)
             timer.add("instances_s", time.perf_counter() - t0)
-            occ = None
-            if want_art:
-                occ = _occupancy(ds, g.frames, _estimate_floor(z_lows))
-            # Pass 2: projection into every frame of the group.
-            for i in g.frames:
+
+            def project(i: int, rs: RenderSet, last: bool) -> tuple[np.ndarray, FrameProjection]:
                 t0 = time.perf_counter()
-                depth = cache.pop(i, None)
+                depth = cache.pop(i, None) if last else cache.get(i)
                 if depth is None:
                     depth = ds.load_depth(i)
                 timer.add("read_depth_s", time.perf_counter() - t0)
                 intr = ds.intrinsics(i)
-                T = ds.records[i].T_world_cam
                 t0 = time.perf_counter()
-                proj = project_frame(rs, depth, intr, T, min_area=cfg.min_area_px(intr.height, intr.width),
+                proj = project_frame(rs, depth, intr, ds.records[i].T_world_cam,
+                                     min_area=cfg.min_area_px(intr.height, intr.width),
                                      depth_tolerance=cfg.depth_tolerance, depth_tolerance_rel=cfg.depth_tolerance_rel,
                                      invalid_depth=cfg.invalid_depth, splat_scale=cfg.splat_scale, near=cfg.near)
                 timer.add("project_s", time.perf_counter() - t0)
+                return depth, proj
+
+            if support_pass and len(inst):
+                # Support pass: project once to count each instance's views and supported views,
+                # then drop the unsupported instances (the others are projected again below, so
+                # that a dropped instance hides nothing).
+                support = ViewSupport(len(inst), cfg.support_iou)
+                for i in g.frames:
+                    _, proj = project(i, rs, last=False)
+                    support.add_frame(proj.ids, proj.boxes, raw_boxes[i][0])
+                    done_support += 1
+                    if progress:
+                        progress("view support", done_map + done_support + done_proj, total)
+                keep = support.keep(cfg.min_view_support)
+                gr.view_support = support.ratio()[keep]
+                if not keep.all():
+                    dropped += int((~keep).sum())
+                    inst = inst.subset(keep)
+                    rs = RenderSet.from_instances(inst)
+            elif support_pass:
+                done_support += len(g.frames)
+            ent = instance_disagreement(inst)
+            gr.vmap, gr.instances, gr.disagreement, gr.id_offset = vmap, inst, ent, next_instance
+            ids = np.arange(len(inst), dtype=np.int64) + next_instance
+            next_instance += len(inst)
+            occ = None
+            if want_art:
+                occ = _occupancy(ds, g.frames, floor_z)
+            # Pass 2: projection into every frame of the group.
+            for i in g.frames:
+                depth, proj = project(i, rs, last=True)
+                intr = ds.intrinsics(i)
+                T = ds.records[i].T_world_cam
                 t0 = time.perf_counter()
                 anns = projection_annotations(proj, inst.classes, inst.mean_probs, ids, i + 1, len(annotations) + 1,
                                               cfg.soft_targets)
@@ -354,13 +399,13 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
                     _record(recorder, ds, i, anns, classes, proj)
                 done_proj += 1
                 if progress:
-                    progress("pseudo-labels", done_map + done_proj, total)
+                    progress("pseudo-labels", done_map + done_support + done_proj, total)
             if recorder is not None and len(inst):
                 recorder.log_map(g.name, inst.voxel_centres(), inst.classes[inst.voxel_instance()], inst.voxel_size)
             if want_art:
                 t0 = time.perf_counter()
                 gdir = art_dir / _safe(g.name) if len(groups) > 1 else art_dir
-                gr.artefacts = _map_artefacts(gdir, ds, g, vmap, inst, ent, ids, classes, cfg, occ)
+                gr.artefacts = _map_artefacts(gdir, ds, g, vmap, inst, ent, ids, classes, cfg, occ, gr.view_support)
                 timer.add("artefacts_s", time.perf_counter() - t0)
     except BaseException:
         if recorder is not None:
@@ -384,6 +429,9 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
         summary.instances_per_class = {c: int(cnt[k + 1]) for k, c in enumerate(classes)}
         summary.mean_disagreement = float(all_ent.mean()) if all_ent.size else None
         summary.reward = {r.name: float(r.reward) for r in results}
+        if support_pass:
+            summary.notes.append(f"view support: {dropped} instance(s) dropped, seen with a detection in fewer than "
+                                 f"{cfg.min_view_support:.0%} of the frames they project into (min_view_support)")
         if cfg.merge_codetected:
             summary.notes.append(f"co-detection merge: {merged} instance(s) merged into touching ones "
                                  f"(merge_codetected = false keeps the paper's same-class components)")
@@ -451,13 +499,13 @@ def _occupancy(ds: Dataset, frames: list[int], floor_z: float):
         from lookaround_cli.mapping.occupancy import OccupancyGrid
     except Exception:  # pragma: no cover - occupancy is an optional artefact
         return None
-    floor = ds.meta.get("floor_z", floor_z)
     xy = ds.records[frames[0]].T_world_cam[:2, 3]
-    return OccupancyGrid(center=(float(xy[0]), float(xy[1])), floor_z=float(floor if np.isfinite(floor) else 0.0))
+    return OccupancyGrid(center=(float(xy[0]), float(xy[1])), floor_z=float(floor_z if np.isfinite(floor_z) else 0.0))
 
 
 def _map_artefacts(gdir: Path, ds: Dataset, g: MapGroup, vmap: SemanticVoxelMap, inst: Instances, ent: np.ndarray,
-                   ids: np.ndarray, classes: tuple[str, ...], cfg: LabelConfig, occ) -> dict[str, str]:
+                   ids: np.ndarray, classes: tuple[str, ...], cfg: LabelConfig, occ,
+                   support: np.ndarray | None) -> dict[str, str]:
     from lookaround_cli.viz.maps import export_voxel_plys, save_occupancy_png, save_topdown_png
 
     out: dict[str, str] = {}
@@ -482,7 +530,8 @@ def _map_artefacts(gdir: Path, ds: Dataset, g: MapGroup, vmap: SemanticVoxelMap,
                      "disagreement": float(ent[u]), "class_probs": [float(x) for x in inst.mean_probs[u]],
                      "observations": int(inst.obs_count[u]), "voxels": int(inst.voxel_count[u]),
                      "centroid": [float(x) for x in inst.centroid[u]], "aabb_min": [float(x) for x in inst.aabb_min[u]],
-                     "aabb_max": [float(x) for x in inst.aabb_max[u]]})
+                     "aabb_max": [float(x) for x in inst.aabb_max[u]],
+                     "view_support": None if support is None else float(support[u])})
     write_json_atomic(gdir / "instances.json", {"group": g.name, "voxel_size": inst.voxel_size, "instances": rows})
     out["instances"] = str(gdir / "instances.json")
     return out

@@ -88,6 +88,16 @@ class Instances:
         pos = np.minimum(np.searchsorted(sk, keys), sk.size - 1)
         return np.where(sk[pos] == keys, self.voxel_instance()[order][pos], -1)
 
+    def subset(self, keep: np.ndarray) -> "Instances":
+        """The instances where ``keep`` (U,) bool is true, renumbered 0.. in their order."""
+        keep = np.asarray(keep, bool)
+        rows = np.flatnonzero(keep)
+        vox = np.repeat(keep, self.voxel_count)
+        counts = self.voxel_count[rows]
+        return Instances(self.classes[rows], self.mean_probs[rows], self.obs_count[rows], counts,
+                         self.aabb_min[rows], self.aabb_max[rows], self.centroid[rows], self.voxel_keys[vox],
+                         np.concatenate([[0], np.cumsum(counts)]).astype(np.int64), self.voxel_size)
+
     @staticmethod
     def empty(num_channels: int, voxel_size: float) -> "Instances":
         z3 = np.zeros((0, 3))
@@ -157,7 +167,7 @@ def label_components(keys: np.ndarray, classes: np.ndarray, max_dense_cells: int
 
 
 def extract_instances(vmap: SemanticVoxelMap, rule: ClassRule | None = None, min_voxels: int | None = None,
-                      max_dense_cells: int | None = None) -> Instances:
+                      max_dense_cells: int | None = None, min_height: float | None = None) -> Instances:
     """The instances of a voxel map.
 
     Args:
@@ -165,6 +175,8 @@ def extract_instances(vmap: SemanticVoxelMap, rule: ClassRule | None = None, min
         rule: voxel class rule (default: the map's ``config.class_rule``).
         min_voxels: smallest instance kept (default: ``config.min_instance_voxels``).
         max_dense_cells: see :func:`label_components` (default: ``config.max_dense_cells``).
+        min_height: voxels whose centre lies below this world height (m, z up) are treated as
+            background (the floor under the objects); None keeps every voxel.
 
     Returns:
         The instances, background voxels dropped, components under ``min_voxels`` dropped.
@@ -174,7 +186,10 @@ def extract_instances(vmap: SemanticVoxelMap, rule: ClassRule | None = None, min
     max_dense_cells = cfg.max_dense_cells if max_dense_cells is None else int(max_dense_cells)
     v = vmap.voxels()
     cls_all = vmap.voxel_classes(rule)
-    sel = np.flatnonzero(cls_all > 0)
+    fg = cls_all > 0
+    if min_height is not None:
+        fg &= v.centres[:, 2] >= min_height
+    sel = np.flatnonzero(fg)
     if sel.size == 0:
         return Instances.empty(vmap.num_channels, vmap.voxel_size)
     keys, cls = v.keys[sel], cls_all[sel]
