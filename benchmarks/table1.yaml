@@ -31,4 +31,5 @@ finetune:                     # the same recipe for every cell (TrainConfig keys
   micro_batch: 4
   workers: 0
   threads: 1
+  skip_unlabelled: true      # frames without a label are mostly missed objects, not negatives (README)
 jobs: 2

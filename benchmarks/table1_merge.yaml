@@ -32,6 +32,7 @@ finetune:                     # the same recipe for every cell (TrainConfig keys
   micro_batch: 4
   workers: 0
   threads: 1
+  skip_unlabelled: false     # as committed: every frame, labelled or not
 jobs: 2
 label:                        # our addition: merge touching instances that the same detections cover
   merge_codetected: true

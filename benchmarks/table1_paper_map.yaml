@@ -30,6 +30,7 @@ finetune:                     # the same recipe for every cell (TrainConfig keys
   micro_batch: 4
   workers: 0
   threads: 1
+  skip_unlabelled: false     # as committed: every frame, labelled or not
 jobs: 2
 label:                        # the paper's map: every instance kept, floor voxels included
   min_view_support: null

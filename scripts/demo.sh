@@ -22,5 +22,5 @@ $L ingest "$LOG" --out "$OUT/dataset" --overwrite --check-poses
 echo "== 3. the dataset"
 $L info "$OUT/dataset"
 
-echo "== 4. Table I, quick preset (a rerun resumes; delete $OUT/table1 to start again)"
-$L bench table1 --quick --out "$OUT/table1"
+echo "== 4. Table I, quick preset (a rerun resumes; a run of another config or version there is replaced)"
+$L bench table1 --quick --out "$OUT/table1" --overwrite

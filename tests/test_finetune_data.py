@@ -59,6 +59,22 @@ def test_labels_to_targets(tmp_path):
     assert torch.equal(tg["class_probs"], torch.nn.functional.one_hot(tg["labels"], 7).float())
 
 
+def test_skip_unlabelled_leaves_out_images_without_labels(tmp_path):
+    ds = make_synthetic_dataset(tmp_path / "a", frames=5)
+    lab = json.loads((ds / "labels" / "synthetic.json").read_text())
+    emptied = {lab["images"][1]["id"], lab["images"][3]["id"]}
+    lab["annotations"] = [a for a in lab["annotations"] if a["image_id"] not in emptied]
+    (ds / "labels" / "partial.json").write_text(json.dumps(lab))
+    src = [LabelSource(ds, ds / "labels" / "partial.json")]
+    every = LabelledFrames(src, CLASSES)
+    some = LabelledFrames(src, CLASSES, skip_unlabelled=True)
+    assert len(every) == 5 and every.report.images_without_labels == 2 and every.report.images_skipped == 0
+    assert len(some) == 3 and some.report.images_skipped == 2
+    kept = [lab["images"][i]["file_name"] for i in (0, 2, 4)]
+    assert [it.path.name for it in some.items] == [k.split("/")[-1] for k in kept]
+    assert all(len(some[i][1]["labels"]) > 0 for i in range(len(some)))
+
+
 def test_augmentation_is_keyed_by_seed_epoch_index(tmp_path):
     ds = make_synthetic_dataset(tmp_path / "a", frames=3)
     aug = AugmentConfig(hflip=1.0)

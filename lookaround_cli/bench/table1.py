@@ -416,7 +416,8 @@ def run_table1(cfg: Table1Config, out: Path | str, overwrite: bool = False, log:
         acc["stages"][k] = round(acc["stages"].get(k, 0.0) + v, 1)
     write_json_atomic(tpath, acc)
     run.timings = acc["stages"]
-    doc = write_outputs(run, off, results, explore_stats, label_stats, key_rows, preset, acc["wall_s"], command)
+    doc = write_outputs(run, off, results, explore_stats, label_stats, key_rows, preset, acc["wall_s"], command,
+                        acc.get("note"))
     return doc
 
 

@@ -97,7 +97,10 @@ def markdown(doc: dict[str, Any]) -> str:
     stages = ", ".join(f"{k} {v:.0f} s" for k, v in doc["timings"].items())
     lines += ["", f"Preset `{doc['preset']}`, lookaround {doc['version']}, wall time {doc['wall_s'] / 60:.1f} min over all "
               f"invocations that built this folder{f' (single-process stages: {stages}; the rest is fine-tuning and evaluation)' if stages else ''}. "
-              f"Command: `{doc['command']}`; every number and the resolved config are in `table1.json`.", ""]
+              f"Command: `{doc['command']}`; every number and the resolved config are in `table1.json`."]
+    if doc.get("timing_note"):
+        lines += ["", f"Timing note: {doc['timing_note']}."]
+    lines += [""]
     return "\n".join(lines)
 
 
@@ -190,8 +193,11 @@ def _relative(path: str, root: Path) -> str:
 
 
 def write_outputs(run: Any, off: dict, results: list[dict], explore_stats: dict, label_stats: dict, key_rows: list[str],
-                  preset: str, wall_s: float, command: str | None = None) -> dict[str, Any]:
-    """Write ``table1.json``, ``table1.md`` and ``pictures/``; returns the JSON document."""
+                  preset: str, wall_s: float, command: str | None = None, timing_note: str | None = None) -> dict[str, Any]:
+    """Write ``table1.json``, ``table1.md`` and ``pictures/``; returns the JSON document.
+
+    ``timing_note`` (from ``timings.json``) says what the wall time leaves out, e.g. reused work.
+    """
     cfg = run.cfg
     rows = [r.name for r in cfg.rows]
     seed = cfg.seeds[0]
@@ -218,7 +224,7 @@ def write_outputs(run: Any, off: dict, results: list[dict], explore_stats: dict,
         "frames_per_row": exploration[rows[0]]["frames"] if rows else 0,
         "test": {"images": off["num_images"], "gt_boxes": off["num_gt"]},
         "exploration": exploration, "labels": labels, "cells": results, "timings": run.timings, "wall_s": round(wall_s, 1),
-        "pictures": [], "command": command or "lookaround bench table1" + (" --quick" if preset == "quick" else ""),
+        "timing_note": timing_note, "pictures": [], "command": command or "lookaround bench table1" + (" --quick" if preset == "quick" else ""),
     }
     doc["pictures"] = pictures(run, rows, list(cfg.columns)) + [str(_bars(doc, run.out / "pictures" / "table1.png").relative_to(run.out))]
     write_json_atomic(run.out / "table1.json", doc)

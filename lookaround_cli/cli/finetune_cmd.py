@@ -41,6 +41,7 @@ def finetune(
     triplet_weight: Optional[float] = typer.Option(None, "--triplet-weight", help="Weight of the triplet term (1.0)."),
     no_augment: bool = typer.Option(False, "--no-augment", help="No colour jitter / flips."),
     no_group_views: bool = typer.Option(False, "--no-group-views", help="Plain shuffled batches (no multi-view grouping)."),
+    skip_unlabelled: bool = typer.Option(False, "--skip-unlabelled", help="Leave out images without labels (for pseudo-labels: there they are mostly missed objects)."),
     train_bn: bool = typer.Option(False, "--train-bn", help="Keep a checkpoint's BatchNorm trainable (default: frozen)."),
     seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (runs are deterministic given it)."),
     workers: Optional[int] = typer.Option(None, "--workers", help="DataLoader worker processes (2)."),
@@ -79,6 +80,8 @@ def finetune(
         values["enabled"] = False
     if no_group_views:
         values["group_views"] = False
+    if skip_unlabelled:
+        values["skip_unlabelled"] = True
     if train_bn:
         values["freeze_bn"] = False
     cfg = TrainConfig().with_flat(values, str(config) if config else "options")

@@ -86,6 +86,10 @@ class TrainConfig:
         select: ``last`` or ``best-val`` (see the module docstring).
         val_max_images: validate on at most this many images per validation source.
         max_steps: stop after this many optimiser steps (smoke tests, benchmarks).
+        skip_unlabelled: leave out the images that have no label (our option, default off; the
+            torchvision detection reference drops them too). With pseudo-labels an image without
+            a label is mostly a view whose objects the labeller missed, and training on it teaches
+            the detector to see nothing there. With true labels it is a real negative, so keep it.
     """
 
     epochs: int = 10
@@ -110,6 +114,7 @@ class TrainConfig:
     select: str = "last"
     val_max_images: int | None = None
     max_steps: int | None = None
+    skip_unlabelled: bool = False
 
     def validate(self) -> None:
         if self.epochs < 1 or self.batch_size < 1 or self.micro_batch < 1:
@@ -329,7 +334,7 @@ def train(sources: list[LabelSource], out_dir: Path | str, config: TrainConfig =
         if diff:
             raise InputError(f"--resume: {out} was trained with other settings ({', '.join(diff)}); use another --out")
 
-    data = LabelledFrames(sources, cfg.class_names, config.augment, config.seed)
+    data = LabelledFrames(sources, cfg.class_names, config.augment, config.seed, skip_unlabelled=config.skip_unlabelled)
     val_sets = _load_val(val_sources, config.val_max_images) if val_sources else []
     sampler = InstanceGroupBatchSampler(data.instances(), config.micro_batch, config.seed, info.rank,
                                         info.world_size, config.group_views)

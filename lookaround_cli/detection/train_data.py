@@ -93,6 +93,7 @@ class LabelReport:
     dropped_category: dict[str, int] = field(default_factory=dict)
     dropped_tiny: int = 0
     images_without_labels: int = 0
+    images_skipped: int = 0
     with_class_probs: int = 0
     with_instance_id: int = 0
     instances: int = 0
@@ -119,13 +120,14 @@ class LabelledFrames(torch.utils.data.Dataset):
         augment: augmentation settings (None: none).
         seed: base seed; augmentation of item ``i`` in epoch ``e`` depends only on (seed, e, i).
         min_box_px: boxes narrower or lower than this (px) are dropped.
+        skip_unlabelled: leave out the images without a (kept) label.
 
     Raises:
         InputError: unreadable labels, images that do not exist, no usable category.
     """
 
     def __init__(self, sources: list[LabelSource], class_names: tuple[str, ...], augment: AugmentConfig | None = None,
-                 seed: int = 0, min_box_px: float = 1.0) -> None:
+                 seed: int = 0, min_box_px: float = 1.0, skip_unlabelled: bool = False) -> None:
         self.sources = list(sources)
         self.class_names = tuple(class_names)
         self.augment = augment
@@ -195,6 +197,9 @@ class LabelledFrames(torch.utils.data.Dataset):
                 self.report.annotations += len(labels)
                 if not labels:
                     self.report.images_without_labels += 1
+                    if skip_unlabelled:
+                        self.report.images_skipped += 1
+                        continue
                 self.items.append(_Item(si, path, h, w, np.asarray(labels, np.int64),
                                         np.asarray(boxes, np.float32).reshape(-1, 4), segs,
                                         np.asarray(probs, np.float32).reshape(-1, k1), np.asarray(ids, np.int64)))
