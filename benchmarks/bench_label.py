@@ -189,6 +189,9 @@ def bench_resolution(name: str, frames: list, args) -> dict:
     t_step = best_of(lambda: run_label(root, src, out, cfg, overwrite=True), args.repeats, "step")
     res = run_label(root, src, out, cfg, overwrite=True)
     t_step_art = best_of(lambda: run_label(root, src, out, cfg.updated({"artefacts": True}), overwrite=True), 1, "step_art")
+    # the same without the view-support pass (the paper's map: every instance kept)
+    t_step_nosup = best_of(lambda: run_label(root, src, out, cfg.updated({"min_view_support": None}), overwrite=True),
+                           args.repeats, "step_nosup")
     # Baseline on the first frames.
     b = frames[: args.baseline_frames]
     t0 = time.perf_counter()
@@ -223,6 +226,8 @@ def bench_resolution(name: str, frames: list, args) -> dict:
         "map_update_fps": n / t_map, "codetection_fps": n / t_codet, "instances_ms": 1000 * t_inst,
         "project_fps": n / t_proj, "map_plus_project_fps": 1.0 / ours_pf,
         "label_step_fps": n / t_step, "label_step_with_artefacts_fps": n / t_step_art,
+        "label_step_without_view_support_fps": n / t_step_nosup,
+        "instances_dropped_by_view_support": next((x for x in res.summary.notes if x.startswith("view support")), None),
         "label_step_breakdown_s": res.summary.timing,
         "baseline_frames": len(b), "baseline_map_fps": 1.0 / t_bmap, "baseline_project_fps": 1.0 / t_bproj,
         "baseline_kdtree_build_ms": 1000 * t_tree, "baseline_map_plus_project_fps": 1.0 / base_pf,
@@ -253,6 +258,7 @@ def write_md(results: dict, path: Path) -> None:
             ("map + projection (frames/s)", "map_plus_project_fps", ""),
             ("whole label step, run_label (frames/s)", "label_step_fps", ">= 20"),
             ("whole label step with artefacts (frames/s)", "label_step_with_artefacts_fps", ""),
+            ("whole label step without view support (frames/s)", "label_step_without_view_support_fps", ""),
             ("baseline map + projection (frames/s)", "baseline_map_plus_project_fps", ""),
             ("speed-up map + projection vs baseline", "speedup_map_plus_project", ""),
             ("speed-up map vs per-point Python dict", "speedup_map", ""), ("speed-up projection vs KD-tree", "speedup_project", ""),

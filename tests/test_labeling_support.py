@@ -137,3 +137,50 @@ def test_floor_height_from_dataset_metadata(box_ds: Path, tmp_path: Path) -> Non
     g = res.groups[0]
     assert g.floor_z == 0.3
     assert (g.instances.voxel_centres()[:, 2] >= 0.4).all()
+
+
+def test_second_projection_is_skipped_only_where_nothing_dropped_can_show(box_ds: Path, tmp_path: Path,
+                                                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    import lookaround_cli.labeling.pipeline as pipeline
+
+    ds = Dataset(box_ds)
+    src = WithFakeOnFloor(ds)
+    cfg = dataclasses.replace(NOART, floor_clearance=None)
+    calls = {"n": 0}
+    real_project = pipeline.project_frame
+
+    def counting(*a, **k):
+        calls["n"] += 1
+        return real_project(*a, **k)
+
+    monkeypatch.setattr(pipeline, "project_frame", counting)
+    fast = run_label(ds, src, tmp_path / "fast.json", cfg)
+    n_fast = calls["n"]
+    # the reference: every frame projected again after the drop
+    monkeypatch.setattr(pipeline, "instances_in_view", lambda inst, *a, **k: np.ones(len(inst), bool))
+    calls["n"] = 0
+    slow = run_label(ds, src, tmp_path / "slow.json", cfg)
+    assert calls["n"] == 2 * len(ds) and n_fast <= 2 * len(ds)
+    assert fast.coco["annotations"] == slow.coco["annotations"]
+    # nothing dropped: every frame is projected once
+    calls["n"] = 0
+    monkeypatch.undo()
+    monkeypatch.setattr(pipeline, "project_frame", counting)
+    run_label(ds, "gt", tmp_path / "once.json", cfg)
+    assert calls["n"] == len(ds)
+
+
+def test_instances_in_view_is_conservative() -> None:
+    from lookaround_cli.geometry.camera import Intrinsics
+    from lookaround_cli.labeling.projection import instances_in_view
+    from lookaround_cli.mapping.instances import Instances
+
+    intr = Intrinsics.from_hfov(np.deg2rad(90.0), 100, 100)  # optical frame: z forward, x right
+    boxes = np.array([[[-0.1, -0.1, 2.0], [0.1, 0.1, 2.2]],     # straight ahead
+                      [[-0.1, -0.1, -2.2], [0.1, 0.1, -2.0]],   # behind
+                      [[3.0, -0.1, 2.0], [3.2, 0.1, 2.2]],      # right of the 90 deg view (x > z)
+                      [[2.3, -0.1, 2.0], [2.4, 0.1, 2.2]]])     # just outside: 0.15 m of margin reach it
+    inst = Instances.empty(7, 0.05)
+    inst = dataclasses.replace(inst, classes=np.ones(4, np.int64), aabb_min=boxes[:, 0], aabb_max=boxes[:, 1])
+    assert instances_in_view(inst, intr, np.eye(4)).tolist() == [True, False, False, False]
+    assert instances_in_view(inst, intr, np.eye(4), margin=0.15).tolist() == [True, False, False, True]

@@ -20,6 +20,7 @@ artefacts to look at (PLY, PNG, optional rerun recording) come with it.
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import time
 from collections.abc import Callable
@@ -37,7 +38,7 @@ from lookaround_cli.io.dataset import Dataset
 from lookaround_cli.labeling.annotate import detection_annotations, projection_annotations
 from lookaround_cli.labeling.config import LabelConfig
 from lookaround_cli.labeling.consolidate import CoDetections, codetection_groups, merge_instances
-from lookaround_cli.labeling.projection import FrameProjection, RenderSet, project_frame
+from lookaround_cli.labeling.projection import FrameProjection, RenderSet, instances_in_view, project_frame
 from lookaround_cli.labeling.sources import GT_NAMES, DetectionSource, GroundTruth, open_source, parse_source_name
 from lookaround_cli.labeling.summary import LabelSummary
 from lookaround_cli.labeling.support import ViewSupport
@@ -353,14 +354,19 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
                 timer.add("project_s", time.perf_counter() - t0)
                 return depth, proj
 
+            reuse: dict[int, FrameProjection] = {}
             if support_pass and len(inst):
                 # Support pass: project once to count each instance's views and supported views,
                 # then drop the unsupported instances (the others are projected again below, so
                 # that a dropped instance hides nothing).
+                # The projections of the frames that no dropped instance can reach are kept for
+                # pass 2 (without their label images, which only the rerun recording needs).
                 support = ViewSupport(len(inst), cfg.support_iou)
                 for i in g.frames:
                     _, proj = project(i, rs, last=False)
                     support.add_frame(proj.ids, proj.boxes, raw_boxes[i][0])
+                    if recorder is None:
+                        reuse[i] = dataclasses.replace(proj, labels=None)
                     done_support += 1
                     if progress:
                         progress("view support", done_map + done_support + done_proj, total)
@@ -368,6 +374,16 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
                 gr.view_support = support.ratio()[keep]
                 if not keep.all():
                     dropped += int((~keep).sum())
+                    gone = inst.subset(~keep)
+                    row = np.cumsum(keep) - 1  # old instance row -> new row
+                    # a dropped instance reaches a frame through its splats or its (1-voxel dilated)
+                    # membership voxels: both lie within 2 voxels of its box
+                    margin = 2 * inst.voxel_size
+                    for i in list(reuse):
+                        if instances_in_view(gone, ds.intrinsics(i), ds.records[i].T_world_cam, cfg.near, margin).any():
+                            del reuse[i]
+                        else:
+                            reuse[i] = dataclasses.replace(reuse[i], ids=row[reuse[i].ids])
                     inst = inst.subset(keep)
                     rs = RenderSet.from_instances(inst)
             elif support_pass:
@@ -381,7 +397,13 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
                 occ = _occupancy(ds, g.frames, floor_z)
             # Pass 2: projection into every frame of the group.
             for i in g.frames:
-                depth, proj = project(i, rs, last=True)
+                proj = reuse.pop(i, None)
+                if proj is None:
+                    depth, proj = project(i, rs, last=True)
+                else:
+                    depth = cache.pop(i, None)
+                    if depth is None and occ is not None:
+                        depth = ds.load_depth(i)
                 intr = ds.intrinsics(i)
                 T = ds.records[i].T_world_cam
                 t0 = time.perf_counter()

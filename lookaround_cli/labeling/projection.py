@@ -266,9 +266,7 @@ class RenderSet:
         """
         if len(instances) >= 2**ID_BITS:
             raise ValueError(f"at most {2**ID_BITS - 1} instances per map can be rendered, got {len(instances)}")
-        lo, hi = instances.aabb_min, instances.aabb_max
-        sel = np.array([[(i >> a) & 1 for a in range(3)] for i in range(8)], bool)  # (8, 3)
-        corners = np.where(sel[None], hi[:, None, :], lo[:, None, :]) if len(instances) else np.zeros((0, 8, 3))
+        corners = _box_corners(instances.aabb_min, instances.aabb_max)
         lookup = None
         if membership_dilation is not None:
             lookup = VoxelLookup(instances.voxel_keys, instances.voxel_instance(), membership_dilation)
@@ -276,11 +274,41 @@ class RenderSet:
                          corners, float(instances.voxel_size), lookup)
 
 
+def _box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(U, 8, 3) corners of the boxes ``[lo, hi]`` ((U, 3) each)."""
+    sel = np.array([[(i >> a) & 1 for a in range(3)] for i in range(8)], bool)  # (8, 3)
+    return np.where(sel[None], hi[:, None, :], lo[:, None, :]) if len(lo) else np.zeros((0, 8, 3))
+
+
+def instances_in_view(instances: Instances, intr: Intrinsics, T_world_cam: np.ndarray, near: float = 0.05,
+                      margin: float = 0.0) -> np.ndarray:
+    """Which instances may show in a frame (conservative: never False for one that does).
+
+    Args:
+        instances: the instances.
+        intr: the frame's intrinsics.
+        T_world_cam: (4, 4) camera-to-world transform.
+        near: points nearer than this (m) to the camera do not count.
+        margin: grow each instance's box by this much (m) on every side first.
+
+    Returns:
+        (U,) bool: the grown box may intersect the camera's view.
+    """
+    T = np.asarray(T_world_cam, np.float64)
+    corners = _box_corners(instances.aabb_min - margin, instances.aabb_max + margin)
+    return _visible_corners(corners, T[:3, :3], T[:3, 3], intr, near)
+
+
 def _visible_instances(rs: RenderSet, R: np.ndarray, t: np.ndarray, intr: Intrinsics, near: float) -> np.ndarray:
     """(U,) bool: the instance's box may be in view (conservative)."""
-    if rs.num_instances == 0:
+    return _visible_corners(rs.corners, R, t, intr, near)
+
+
+def _visible_corners(corners: np.ndarray, R: np.ndarray, t: np.ndarray, intr: Intrinsics, near: float) -> np.ndarray:
+    """(U,) bool: the box with these (U, 8, 3) world corners may be in view (conservative)."""
+    if len(corners) == 0:
         return np.zeros(0, bool)
-    pc = (rs.corners - t) @ R  # world -> camera: R^T (p - t)
+    pc = (corners - t) @ R  # world -> camera: R^T (p - t)
     z = pc[..., 2]
     ahead = z > near
     keep = ahead.any(axis=1)
