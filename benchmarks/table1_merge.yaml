@@ -1,5 +1,6 @@
 # Table I with merged co-detected instances (label.merge_codetected), committed in
-# benchmarks/results/table1_merge/; otherwise the same as benchmarks/table1.yaml. (`lookaround bench table1 --config
+# benchmarks/results/table1_merge/; otherwise the same as benchmarks/table1_paper_map.yaml (the paper's map, every
+# frame fine-tuned on). (`lookaround bench table1 --config
 # benchmarks/table1_merge.yaml`). Keys are Table1Config fields (lookaround_cli/bench/config.py); anything
 # left out keeps its default. Scaled for a 2-core CPU machine: 320x240 frames, the compact detector,
 # two explored scenes per policy; the paper used 640x640, ResNet50-FPN and 7,500 frames per policy.

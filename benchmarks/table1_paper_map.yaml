@@ -1,4 +1,5 @@
-# Table I with the paper's map labels alone (no view-support filter, no floor clearance), committed in
+# Table I with the paper's map labels alone (no view-support filter, no floor clearance) and every frame
+# fine-tuned on, labelled or not (finetune.skip_unlabelled false), committed in
 # benchmarks/results/table1_paper_map/ (`lookaround bench table1 --config benchmarks/table1_paper_map.yaml`);
 # otherwise the same as benchmarks/table1.yaml. Keys are Table1Config fields (lookaround_cli/bench/config.py).
 detector: data_samples/detector/compact_source.pt
