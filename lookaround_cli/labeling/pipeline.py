@@ -357,10 +357,9 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
             reuse: dict[int, FrameProjection] = {}
             if support_pass and len(inst):
                 # Support pass: project once to count each instance's views and supported views,
-                # then drop the unsupported instances (the others are projected again below, so
-                # that a dropped instance hides nothing).
-                # The projections of the frames that no dropped instance can reach are kept for
-                # pass 2 (without their label images, which only the rerun recording needs).
+                # then drop the unsupported instances. Pass 2 projects again the frames that a
+                # dropped instance can reach (so that it hides nothing) and reuses the others'
+                # projections (without their label images, which only the rerun recording needs).
                 support = ViewSupport(len(inst), cfg.support_iou)
                 for i in g.frames:
                     _, proj = project(i, rs, last=False)
