@@ -18,7 +18,7 @@ rows:
   # the bundled policy; its mean goal collapses towards the robot (policies/lookaround/README.md), so goals are sampled
   - {name: Look Around, policy: lookaround, stochastic: true}
 columns: [self-training, seal, reconciliation, ground-truth]
-seeds: [0, 1]
+seeds: [0, 1, 2]
 key_rows: [Look Around, best-baseline]
 key_columns: [reconciliation]
 explore_detector: detector    # the off-the-shelf detector builds the robot's online map, as on a real robot
