@@ -40,8 +40,10 @@ def box_ds(tmp_path_factory) -> Path:
     return root
 
 
-def _floor_window(ds: Dataset, gt_source, i: int, side: int = 40) -> tuple[int, int]:
-    """Top-left (y, x) of a side x side window of frame i that sees only the floor, away from objects."""
+def _floor_window(ds: Dataset, gt_source, i: int, side: int = 40, lowest_x: bool = False) -> tuple[int, int]:
+    """Top-left (y, x) of a side x side window of frame i that sees only the floor, away from objects:
+    the middle one of them, or the one whose centre has the lowest world x (its instance then comes
+    first in the map's instance order, and some frames of the orbit do not see it)."""
     depth = ds.load_depth(i)
     intr = ds.intrinsics(i)
     T = ds.records[i].T_world_cam
@@ -56,18 +58,23 @@ def _floor_window(ds: Dataset, gt_source, i: int, side: int = 40) -> tuple[int, 
             ok &= floor[dy:dy + intr.height - side, dx:dx + intr.width - side]
     ys, xs = np.nonzero(ok)
     assert ys.size, "no floor window in the frame"
-    k = ys.size // 2
+    if lowest_x:
+        cy, cx = ys + side // 2, xs + side // 2
+        k = int(np.argmin(T[0, 3] + (T[0, 0] * (cx - intr.cx) / intr.fx + T[0, 1] * (cy - intr.cy) / intr.fy
+                                     + T[0, 2]) * depth[cy, cx]))
+    else:
+        k = ys.size // 2
     return int(ys[k]), int(xs[k])
 
 
 class WithFakeOnFloor:
     """Ground-truth detections plus one false 'bed' detection on a floor patch in one frame."""
 
-    def __init__(self, ds: Dataset) -> None:
+    def __init__(self, ds: Dataset, lowest_x: bool = False) -> None:
         self.base = open_source(ds, "gt", None)
         self.name = "gt-fake"
         self.class_names = self.base.class_names
-        self.window = _floor_window(ds, self.base, FAKE_FRAME)
+        self.window = _floor_window(ds, self.base, FAKE_FRAME, lowest_x=lowest_x)
 
     def get(self, i: int, depth=None) -> FrameDetections:
         d = self.base.get(i, depth)
@@ -144,7 +151,7 @@ def test_second_projection_is_skipped_only_where_nothing_dropped_can_show(box_ds
     import lookaround_cli.labeling.pipeline as pipeline
 
     ds = Dataset(box_ds)
-    src = WithFakeOnFloor(ds)
+    src = WithFakeOnFloor(ds, lowest_x=True)
     cfg = dataclasses.replace(NOART, floor_clearance=None)
     calls = {"n": 0}
     real_project = pipeline.project_frame
@@ -160,7 +167,9 @@ def test_second_projection_is_skipped_only_where_nothing_dropped_can_show(box_ds
     monkeypatch.setattr(pipeline, "instances_in_view", lambda inst, *a, **k: np.ones(len(inst), bool))
     calls["n"] = 0
     slow = run_label(ds, src, tmp_path / "slow.json", cfg)
-    assert calls["n"] == 2 * len(ds) and n_fast <= 2 * len(ds)
+    assert calls["n"] == 2 * len(ds)
+    # the frames that cannot see the dropped patch kept their first projection (renumbered)
+    assert len(ds) < n_fast < 2 * len(ds)
     assert fast.coco["annotations"] == slow.coco["annotations"]
     # nothing dropped: every frame is projected once
     calls["n"] = 0
