@@ -20,7 +20,7 @@ rows:
 columns: [self-training, seal, reconciliation, ground-truth]
 seeds: [0, 1, 2]
 key_rows: [Look Around, best-baseline]
-key_columns: [reconciliation]
+key_columns: [self-training, seal, reconciliation]
 explore_detector: detector    # the off-the-shelf detector builds the robot's online map, as on a real robot
 finetune:                     # the same recipe for every cell (TrainConfig keys)
   optimizer: adamw
@@ -32,4 +32,5 @@ finetune:                     # the same recipe for every cell (TrainConfig keys
   workers: 0
   threads: 1
   skip_unlabelled: true      # frames without a label are mostly missed objects, not negatives (README)
+  distill_weight: 1.0        # keep the starting detector's view on background proposals (README)
 jobs: 2

@@ -31,4 +31,7 @@ finetune:                     # the same recipe for every cell (TrainConfig keys
   workers: 0
   threads: 1
   skip_unlabelled: false     # as committed: every frame, labelled or not
+  distill_weight: 0.0        # as committed: no background distillation
 jobs: 2
+label:
+  ignore_score_threshold: null  # as committed: before the ignore regions

@@ -34,8 +34,10 @@ finetune:                     # the same recipe for every cell (TrainConfig keys
   workers: 0
   threads: 1
   skip_unlabelled: false     # as committed: every frame, labelled or not
+  distill_weight: 0.0        # as committed: no background distillation
 jobs: 2
 label:                        # our addition: merge touching instances that the same detections cover
   merge_codetected: true
   min_view_support: null      # as committed: before the view-support filter and the floor clearance
   floor_clearance: null
+  ignore_score_threshold: null  # as committed: before the ignore regions

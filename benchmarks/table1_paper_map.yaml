@@ -32,7 +32,9 @@ finetune:                     # the same recipe for every cell (TrainConfig keys
   workers: 0
   threads: 1
   skip_unlabelled: false     # as committed: every frame, labelled or not
+  distill_weight: 0.0        # as committed: no background distillation
 jobs: 2
 label:                        # the paper's map: every instance kept, floor voxels included
   min_view_support: null
   floor_clearance: null
+  ignore_score_threshold: null  # as committed: before the ignore regions

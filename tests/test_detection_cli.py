@@ -52,6 +52,13 @@ def test_detect_eval_finetune(setup, capsys):
     assert main(args) == 0
     assert (ft / "model.pt").is_file()
     assert main(args) == 2 and "--resume" in capsys.readouterr().err
+    # the fine-tuning additions' switches reach the recorded config
+    ft2 = root / "ft2"
+    assert main([*args[:5], str(ft2), *args[6:], "--distill", "0.5", "--no-ignore-regions"]) == 0
+    losses = json.loads((ft2 / "config.json").read_text())["train"]["losses"]
+    assert losses["distill_weight"] == 0.5 and losses["ignore_iof"] is None
+    assert main([*args[:5], str(root / "ft3"), *args[6:], "--ignore-iof", "0.3", "--no-ignore-regions"]) == 2
+    assert "--no-ignore-regions" in capsys.readouterr().err
     assert main(["detect", str(ds), "--weights", str(ft / "model.pt"), "--detector", "ft", "--precision", "fp32"]) == 0
 
 

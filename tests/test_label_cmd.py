@@ -58,6 +58,11 @@ def test_label_cli_methods_and_out_outside_dataset(small_ds: Path, tmp_path: Pat
     out3 = tmp_path / "all.json"
     assert main(["label", str(small_ds), "-d", "gt", "--min-view-support", "0", "--out", str(out3), "--no-artefacts"]) == 0
     assert json.loads(out3.read_text())["info"]["config"]["min_view_support"] == 0.0
+    assert json.loads(out3.read_text())["info"]["config"]["ignore_score_threshold"] == 0.1  # the default
+    for flags, want in ((["--ignore-from", "0.25"], 0.25), (["--no-ignore"], None)):
+        out4 = tmp_path / "ign.json"
+        assert main(["label", str(small_ds), "-d", "gt", "--out", str(out4), "--no-artefacts", "--overwrite", *flags]) == 0
+        assert json.loads(out4.read_text())["info"]["config"]["ignore_score_threshold"] == want
 
 
 def test_label_cli_errors(small_ds: Path, capsys) -> None:
@@ -66,6 +71,8 @@ def test_label_cli_errors(small_ds: Path, capsys) -> None:
     assert main(["label", str(small_ds), "-d", "detector-x", "--out", "labels/y.json"]) == 2
     assert "no detections named" in capsys.readouterr().err
     assert main(["label", str(small_ds.parent / "missing"), "-d", "gt"]) == 2
+    assert main(["label", str(small_ds), "-d", "gt", "--ignore-from", "0.2", "--no-ignore", "--out", "labels/z.json"]) == 2
+    assert "--no-ignore" in capsys.readouterr().err
 
 
 def test_label_cli_rerun(small_ds: Path, tmp_path: Path, capsys, monkeypatch) -> None:

@@ -182,8 +182,10 @@ def test_seal_and_self_training(scene_ds: Path, tmp_path: Path) -> None:
     ds = Dataset(scene_ds)
     src = open_source(ds, "gt-noisy:2", None)
     expect = sum(int((src.get(i).scores >= 0.6).sum()) for i in range(len(ds)))
-    anns = st.coco["annotations"]
+    anns = [a for a in st.coco["annotations"] if not a["iscrowd"]]
+    crowd = [a for a in st.coco["annotations"] if a["iscrowd"]]
     assert len(anns) == expect and st.summary.instances is None
+    assert len(crowd) == st.summary.ignore_regions and all(0.1 - 1e-6 <= a["score"] < 0.6 for a in crowd)
     assert len({a["instance_id"] for a in anns}) == len(anns)
     assert all(a["score"] >= 0.6 - 1e-6 for a in anns)
 

@@ -65,9 +65,10 @@ def _default_finetune() -> dict[str, Any]:
     # row that recipe hardly moves the weights. AdamW (as in the compact detector's pretraining) at a
     # fifth of the pretraining rate, constant, a fixed number of epochs; the same for every cell.
     # Frames without a label are left out: with pseudo-labels they are mostly missed objects, and
-    # as negatives they cost every label-free cell 1-5 points (README, Table I).
+    # as negatives they cost every label-free cell 1-5 points (README, Table I). Background proposals
+    # are distilled towards the off-the-shelf detector, so that the classes the labels lack are not unlearnt.
     return {"optimizer": "adamw", "lr": 1e-4, "weight_decay": 1e-4, "epochs": 3, "batch_size": 8, "micro_batch": 4,
-            "workers": 0, "threads": 1, "select": "last", "skip_unlabelled": True}
+            "workers": 0, "threads": 1, "select": "last", "skip_unlabelled": True, "distill_weight": 1.0}
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ import typer
 from lookaround_cli.cli.app import app
 from lookaround_cli.cli.detect_cmd import rate_progress, split_names
 from lookaround_cli.cli.progress import console
+from lookaround_cli.errors import InputError
 
 
 @app.command(no_args_is_help=True)
@@ -39,6 +40,11 @@ def finetune(
     alpha: Optional[float] = typer.Option(None, "--alpha", help="Soft-target weight alpha (paper: 0.7)."),
     margin: Optional[float] = typer.Option(None, "--margin", help="Triplet margin (paper: 0.3)."),
     triplet_weight: Optional[float] = typer.Option(None, "--triplet-weight", help="Weight of the triplet term (1.0)."),
+    ignore_iof: Optional[float] = typer.Option(None, "--ignore-iof", min=0.0, max=1.0,
+                                               help="Background anchors/proposals this much inside a crowd (ignore) box are left out of the losses (0.5).", show_default=False),
+    no_ignore: bool = typer.Option(False, "--no-ignore-regions", help="Train crowd (ignore) boxes as background, like the paper's recipe."),
+    distill: Optional[float] = typer.Option(None, "--distill", min=0.0,
+                                            help="Weight of the KL term keeping background proposals close to the starting detector (0 = off, the paper's recipe; Table I: 1.0).", show_default=False),
     no_augment: bool = typer.Option(False, "--no-augment", help="No colour jitter / flips."),
     no_group_views: bool = typer.Option(False, "--no-group-views", help="Plain shuffled batches (no multi-view grouping)."),
     skip_unlabelled: bool = typer.Option(False, "--skip-unlabelled", help="Leave out images without labels (for pseudo-labels: there they are mostly missed objects)."),
@@ -82,6 +88,14 @@ def finetune(
         values["group_views"] = False
     if skip_unlabelled:
         values["skip_unlabelled"] = True
+    if ignore_iof is not None and no_ignore:
+        raise InputError("--ignore-iof and --no-ignore-regions: give one of them")
+    if ignore_iof is not None:
+        values["ignore_iof"] = ignore_iof if ignore_iof > 0 else None
+    if no_ignore:
+        values["ignore_iof"] = None
+    if distill is not None:
+        values["distill_weight"] = distill
     if train_bn:
         values["freeze_bn"] = False
     cfg = TrainConfig().with_flat(values, str(config) if config else "options")
@@ -98,7 +112,7 @@ def finetune(
     def on_start(info: dict[str, Any]) -> None:
         d = info["data"]
         console.print(f"training {info['model_config']['arch']} on {info['images']} images ({d['annotations']} labels, "
-                      f"{d['instances']} instances, {d['with_class_probs']} soft targets), {info['steps_per_epoch']} steps/epoch "
+                      f"{d['instances']} instances, {d['with_class_probs']} soft targets, {d.get('ignore_regions', 0)} ignore regions), {info['steps_per_epoch']} steps/epoch "
                       f"x {cfg.epochs} epochs, accumulation {info['accumulation']}, {info['device']}")
         if d["dropped_category"]:
             console.print(f"[yellow]dropped labels of classes outside the task:[/] {d['dropped_category']}")

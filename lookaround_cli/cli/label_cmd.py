@@ -9,6 +9,7 @@ import typer
 
 from lookaround_cli.cli.app import app
 from lookaround_cli.cli.progress import console
+from lookaround_cli.errors import InputError
 
 
 @app.command(no_args_is_help=True)
@@ -31,6 +32,11 @@ def label(
         None, "--min-view-support", min=0.0, max=1.0,
         help="Drop 3D instances that a detection overlaps in fewer than this share of the frames they project into "
              "(our addition; default 0.3; 0 keeps every instance, as the paper)."),
+    ignore_from: Optional[float] = typer.Option(
+        None, "--ignore-from", min=0.0, max=1.0,
+        help="Write the unlabelled detections scoring from this up to the method's threshold as ignore regions "
+             "(crowd boxes fine-tuning trains neither as object nor as background; our addition; default 0.1)."),
+    no_ignore: bool = typer.Option(False, "--no-ignore", help="Write no ignore regions (the paper's labels)."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing output."),
 ) -> None:
     """Turn detections into 3D-consistent pseudo-labels (COCO JSON) through the semantic voxel map."""
@@ -48,7 +54,13 @@ def label(
         changes["merge_codetected"] = merge_codetected
     if min_view_support is not None:
         changes["min_view_support"] = min_view_support
-    cfg = cfg.updated(changes, "--method/--no-artefacts/--merge-codetected/--min-view-support")
+    if ignore_from is not None and no_ignore:
+        raise InputError("--ignore-from and --no-ignore: give one of them")
+    if ignore_from is not None:
+        changes["ignore_score_threshold"] = ignore_from
+    if no_ignore:
+        changes["ignore_score_threshold"] = None
+    cfg = cfg.updated(changes, "--method/--no-artefacts/--merge-codetected/--min-view-support/--ignore-from")
     # A path the user types is relative to the working directory; the default lives in the dataset.
     out_path = out.resolve() if out is not None else ds.root / "labels" / f"{cfg.method}.json"
     with progress_bar("label", unit="frames") as update:

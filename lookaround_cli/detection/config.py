@@ -194,6 +194,13 @@ class LossConfig:
         triplet_margin: paper: 0.3.
         triplet_weight: weight of the triplet term in the total loss (ours: 1.0).
         triplet_per_instance: positive proposals sampled per (image, instance) (ours: 4).
+        ignore_iof: anchors and proposals that would be background and lie inside a target's
+            ignore box (crowd annotation) by at least this fraction of their area are left out
+            of the RPN and box-head losses (:mod:`lookaround_cli.detection.ignore`; ours: 0.5,
+            mmdetection's ``ignore_iof_thr``). None: crowd annotations are not used.
+        distill_weight: weight beta of the KL term that keeps sampled background proposals close
+            to the starting detector's class distribution (:mod:`lookaround_cli.detection.distill`;
+            our addition; 0, the paper's recipe, switches it off). Needs starting weights.
     """
 
     use_soft: bool = True
@@ -202,6 +209,8 @@ class LossConfig:
     triplet_margin: float = 0.3
     triplet_weight: float = 1.0
     triplet_per_instance: int = 4
+    ignore_iof: float | None = 0.5
+    distill_weight: float = 0.0
 
     def validate(self) -> None:
         if not 0.0 <= self.soft_alpha <= 1.0:
@@ -210,6 +219,10 @@ class LossConfig:
             raise InputError(f"triplet_margin must be >= 0, got {self.triplet_margin}")
         if self.triplet_per_instance < 1:
             raise InputError(f"triplet_per_instance must be >= 1, got {self.triplet_per_instance}")
+        if self.ignore_iof is not None and not 0.0 < self.ignore_iof <= 1.0:
+            raise InputError(f"ignore_iof must be in (0, 1] or null, got {self.ignore_iof}")
+        if not self.distill_weight >= 0:
+            raise InputError(f"distill_weight must be >= 0, got {self.distill_weight}")
 
 
 __all__ = ["ARCHITECTURES", "ALIASES", "resolve_arch", "ModelConfig", "box_feature_dim", "compact_config", "default_config",

@@ -46,6 +46,7 @@ from lookaround_cli.detection.checkpoint import (
 from lookaround_cli.detection.config import LossConfig, ModelConfig
 from lookaround_cli.detection.distributed import DistInfo, all_reduce_mean, barrier, init_distributed
 from lookaround_cli.detection.inference import forward_images, resolve_device
+from lookaround_cli.detection.distill import Teacher
 from lookaround_cli.detection.models import build_detector
 from lookaround_cli.detection.sampler import InstanceGroupBatchSampler
 from lookaround_cli.detection.train_data import AugmentConfig, LabelledFrames, LabelSource, collate
@@ -273,6 +274,24 @@ def _make_model(init_weights: str | Path | None, model_config: ModelConfig | Non
     return model, model.model_config, {"weights": str(init_weights), "sha256": loaded.sha256, "source_classes": list(src_names)}
 
 
+def _teacher(model: nn.Module, resumed: bool, init_meta: dict[str, Any], cfg: ModelConfig, config: TrainConfig,
+             arch: str | None) -> Teacher | None:
+    """The frozen starting detector for ``distill_weight`` > 0 (None otherwise)."""
+    if config.losses.distill_weight <= 0:
+        return None
+    weights = init_meta.get("weights")
+    if weights is None:
+        raise InputError("distill_weight > 0 keeps the starting detector's view of the background: "
+                         "it needs --weights (a detector to fine-tune), not training from scratch")
+    if not resumed:
+        return Teacher(model)
+    if not Path(weights).is_file() and weights != "DEFAULT":
+        raise InputError(f"--resume with distill_weight > 0: the starting weights {weights} are gone; "
+                         "put them back or start again with --overwrite")
+    start, _, _ = _make_model(weights, None, cfg.class_names, config, arch)
+    return Teacher(start)
+
+
 def train(sources: list[LabelSource], out_dir: Path | str, config: TrainConfig = TrainConfig(),
           init_weights: str | Path | None = None, model_config: ModelConfig | None = None,
           val_sources: list[LabelSource] | None = None, class_names: tuple[str, ...] | None = None,
@@ -324,6 +343,7 @@ def train(sources: list[LabelSource], out_dir: Path | str, config: TrainConfig =
         init_meta = state.get("init", {})
     else:
         model, cfg, init_meta = _make_model(init_weights, model_config, class_names, config, arch)
+    teacher = _teacher(model, state is not None, init_meta, cfg, config, arch)
     config_json = {**to_jsonable(config), "sources": [to_jsonable(dataclasses.asdict(s)) for s in sources],
                    "val_sources": [to_jsonable(dataclasses.asdict(s)) for s in (val_sources or [])], "init": init_meta,
                    "world_size": info.world_size}
@@ -347,6 +367,8 @@ def train(sources: list[LabelSource], out_dir: Path | str, config: TrainConfig =
         total_steps = min(total_steps, int(config.max_steps))
 
     model.to(device).train()
+    if teacher is not None:
+        teacher.to(device).attach(model)
     if not config.losses.use_triplet and getattr(model.roi_heads, "embed_head", None) is not None:
         model.roi_heads.embed_head.requires_grad_(False)  # unused: keep it out of the optimiser and of DDP
     params = [p for p in model.parameters() if p.requires_grad]
@@ -473,6 +495,9 @@ def train(sources: list[LabelSource], out_dir: Path | str, config: TrainConfig =
             on_epoch(epoch_rec)
         barrier(info)
 
+    if teacher is not None:
+        teacher.detach()
+        model.roi_heads.teacher = None
     selection: dict[str, Any]
     if info.is_main:
         if config.select == "best-val" and best_path.exists():

@@ -24,6 +24,7 @@ from torchvision.ops.feature_pyramid_network import LastLevelMaxPool
 from torchvision.ops.misc import FrozenBatchNorm2d
 
 from lookaround_cli.detection.config import LossConfig, ModelConfig, box_feature_dim, resolve_arch
+from lookaround_cli.detection.ignore import IgnoreAwareRPN, IgnoreAwareTransform
 from lookaround_cli.detection.roi_heads import ProbRoIHeads
 
 
@@ -136,6 +137,8 @@ def build_detector(cfg: ModelConfig, loss_config: LossConfig | None = None) -> M
     model = build_stock_model(cfg)
     model.roi_heads = ProbRoIHeads.from_roi_heads(model.roi_heads, box_feature_dim(cfg), cfg.embed_hidden,
                                                   cfg.embed_dim, loss_config)
+    model.rpn = IgnoreAwareRPN.from_rpn(model.rpn, model.roi_heads.loss_config.ignore_iof)
+    model.transform = IgnoreAwareTransform.from_transform(model.transform)
     if cfg.frozen_bn:
         freeze_batchnorm(model)
     return model

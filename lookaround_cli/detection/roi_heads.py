@@ -14,7 +14,9 @@ In training mode it computes the standard losses, with the classification loss r
 soft/hard mixture and an optional batch-hard triplet loss on L2-normalised projections of the box
 features of positive proposals, grouped by the ``instance_ids`` of their matched targets. Extra
 target keys: ``class_probs`` (M, K+1) float soft targets and ``instance_ids`` (M,) int64 (-1 =
-unknown). The per-term values of the last step are kept in :attr:`ProbRoIHeads.last_terms`.
+unknown), ``ignore_boxes`` (M, 4) xyxy regions whose background proposals are not sampled
+(:mod:`lookaround_cli.detection.ignore`). With a teacher attached and ``distill_weight`` > 0, a
+KL term keeps background proposals close to it (:mod:`lookaround_cli.detection.distill`). The per-term values of the last step are kept in :attr:`ProbRoIHeads.last_terms`.
 """
 
 from __future__ import annotations
@@ -28,6 +30,8 @@ from torchvision.models.detection.roi_heads import RoIHeads, maskrcnn_inference,
 from torchvision.ops import boxes as box_ops
 
 from lookaround_cli.detection.config import LossConfig
+from lookaround_cli.detection.distill import background_distillation
+from lookaround_cli.detection.ignore import IGNORE_KEY, ignore_background
 from lookaround_cli.detection.losses import batch_hard_triplet_loss, mixed_classification_loss
 
 
@@ -54,6 +58,8 @@ class ProbRoIHeads(RoIHeads):
         self.embed_head = embed_head
         self.loss_config = loss_config or LossConfig()
         self.last_terms: dict[str, float] = {}
+        self._ignore: list[torch.Tensor | None] | None = None
+        self.teacher = None  # a distill.Teacher while fine-tuning with distill_weight > 0
 
     @staticmethod
     def from_roi_heads(stock: RoIHeads, feature_dim: int, embed_hidden: int = 256, embed_dim: int = 128,
@@ -120,6 +126,21 @@ class ProbRoIHeads(RoIHeads):
         return all_boxes, all_scores, all_labels, all_index, all_probs
 
     # ------------------------------------------------------------------ training
+    def select_training_samples(self, proposals, targets):  # type: ignore[override]
+        # the stock sampler calls assign_targets_to_proposals with boxes and labels only
+        self._ignore = [t.get(IGNORE_KEY) for t in targets]
+        try:
+            return super().select_training_samples(proposals, targets)
+        finally:
+            self._ignore = None
+
+    def assign_targets_to_proposals(self, proposals, gt_boxes, gt_labels):  # type: ignore[override]
+        matched_idxs, labels = super().assign_targets_to_proposals(proposals, gt_boxes, gt_labels)
+        iof = self.loss_config.ignore_iof
+        if self._ignore is not None and iof:
+            labels = [ignore_background(lab, p, ign, iof) for lab, p, ign in zip(labels, proposals, self._ignore)]
+        return matched_idxs, labels
+
     def _soft_targets(self, labels: list[torch.Tensor], matched_idxs: list[torch.Tensor],
                       targets: list[dict[str, torch.Tensor]], num_classes: int) -> torch.Tensor | None:
         if not any("class_probs" in t for t in targets):
@@ -212,6 +233,10 @@ class ProbRoIHeads(RoIHeads):
             loss_box = _box_regression_loss(box_regression, hard, torch.cat(regression_targets, 0))
             losses = {"loss_classifier": loss_cls, "loss_box_reg": loss_box}
             terms = {"loss_cls_hard": float(ce_hard.detach()), "loss_cls_soft": float(ce_soft.detach())}
+            if cfg.distill_weight > 0 and self.teacher is not None:
+                distill = background_distillation(class_logits, hard, self.teacher.class_probs(proposals, image_shapes))
+                losses["loss_distill"] = cfg.distill_weight * distill
+                terms["loss_distill_kl"] = float(distill.detach())
             if cfg.use_triplet:
                 trip, n_anchor = self._triplet(box_features, labels, matched_idxs, targets)
                 losses["loss_triplet"] = cfg.triplet_weight * trip

@@ -1,12 +1,14 @@
 """Training data: COCO JSON labels (ground truth or pseudo-labels) over one or more datasets.
 
-Each item is ``(image, target)`` in torchvision's detection format, with two extra target keys
+Each item is ``(image, target)`` in torchvision's detection format, with extra target keys
 the Disagreement Reconciliation losses use:
 
 - ``class_probs``: (M, K+1) float32 soft targets (the annotation's ``class_probs`` mapped to the
   task classes, or one-hot of its category when it has none);
 - ``instance_ids``: (M,) int64 instance ids made unique across all sources (-1 when the label has
-  no ``instance_id``).
+  no ``instance_id``);
+- ``ignore_boxes``: (R, 4) float32 xyxy crowd annotations (``iscrowd: 1``, any category): regions
+  that are neither object nor background (:mod:`lookaround_cli.detection.ignore`).
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ import numpy as np
 import torch
 
 from lookaround_cli.detection.class_map import ClassMap
+from lookaround_cli.detection.ignore import IGNORE_KEY
 from lookaround_cli.errors import InputError
 from lookaround_cli.io import coco as coco_io
 from lookaround_cli.io.dataset import Dataset, read_rgb
@@ -82,6 +85,7 @@ class _Item:
     segs: list[Any]
     probs: np.ndarray  # (M, K+1) float32
     ids: np.ndarray  # (M,) int64 global ids (-1 unknown)
+    ignore: np.ndarray  # (R, 4) float32 xyxy ignore regions (crowd annotations)
 
 
 @dataclass
@@ -97,6 +101,7 @@ class LabelReport:
     with_class_probs: int = 0
     with_instance_id: int = 0
     instances: int = 0
+    ignore_regions: int = 0
 
     def to_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -156,9 +161,14 @@ class LabelledFrames(torch.utils.data.Dataset):
                 if not path.is_file():
                     raise InputError(f"{lp}: image {im['file_name']!r} not found under {ds.root}")
                 h, w = int(im["height"]), int(im["width"])
-                labels, boxes, segs, probs, ids = [], [], [], [], []
+                labels, boxes, segs, probs, ids, ignore = [], [], [], [], [], []
                 for a in by_image.get(int(im["id"]), []):
                     if a.get("iscrowd", 0):
+                        # a crowd region is neither object nor background (of any class)
+                        x, y, bw, bh = (float(v) for v in a["bbox"])
+                        x0, y0, x1, y1 = max(0.0, x), max(0.0, y), min(float(w), x + bw), min(float(h), y + bh)
+                        if x1 > x0 and y1 > y0:
+                            ignore.append((x0, y0, x1, y1))
                         continue
                     k = cat_to_task.get(int(a["category_id"]), -1)
                     if k <= 0:
@@ -195,6 +205,7 @@ class LabelledFrames(torch.utils.data.Dataset):
                     probs.append(q)
                 self.report.images += 1
                 self.report.annotations += len(labels)
+                self.report.ignore_regions += len(ignore)
                 if not labels:
                     self.report.images_without_labels += 1
                     if skip_unlabelled:
@@ -202,7 +213,8 @@ class LabelledFrames(torch.utils.data.Dataset):
                         continue
                 self.items.append(_Item(si, path, h, w, np.asarray(labels, np.int64),
                                         np.asarray(boxes, np.float32).reshape(-1, 4), segs,
-                                        np.asarray(probs, np.float32).reshape(-1, k1), np.asarray(ids, np.int64)))
+                                        np.asarray(probs, np.float32).reshape(-1, k1), np.asarray(ids, np.int64),
+                                        np.asarray(ignore, np.float32).reshape(-1, 4)))
         self.report.instances = len(gid)
         if not self.items:
             raise InputError("no labelled images in " + ", ".join(str(s.labels_path()) for s in self.sources))
@@ -226,6 +238,7 @@ class LabelledFrames(torch.utils.data.Dataset):
         masks = _masks(it)
         img = torch.from_numpy(rgb).permute(2, 0, 1).float().div_(255.0)
         boxes = torch.from_numpy(it.boxes.copy())
+        ignore = torch.from_numpy(it.ignore.copy())
         m = torch.from_numpy(masks.astype(np.uint8))
         if self.augment is not None and self.augment.enabled:
             rng = np.random.default_rng([self.seed, self.epoch, i])
@@ -235,10 +248,11 @@ class LabelledFrames(torch.utils.data.Dataset):
                 m = m.flip(-1)
                 w = float(it.width)
                 boxes = torch.stack([w - boxes[:, 2], boxes[:, 1], w - boxes[:, 0], boxes[:, 3]], dim=1)
+                ignore = torch.stack([w - ignore[:, 2], ignore[:, 1], w - ignore[:, 0], ignore[:, 3]], dim=1)
         target = {
             "boxes": boxes, "labels": torch.from_numpy(it.labels.copy()), "masks": m,
             "class_probs": torch.from_numpy(it.probs.copy()), "instance_ids": torch.from_numpy(it.ids.copy()),
-            "image_index": torch.tensor(i),
+            "image_index": torch.tensor(i), IGNORE_KEY: ignore,
         }
         return img, target
 

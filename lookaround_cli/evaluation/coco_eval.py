@@ -71,7 +71,11 @@ class PreparedPredictions:
 
 
 def prepare_predictions(gt: dict, pred: Any) -> PreparedPredictions:
-    """Turn a results list or a COCO dataset dict into results in ``gt``'s image/category ids."""
+    """Turn a results list or a COCO dataset dict into results in ``gt``'s image/category ids.
+
+    A dataset dict's crowd annotations (``iscrowd: 1``, e.g. the ignore regions of pseudo-labels)
+    are not predictions and are left out.
+    """
     gt_img_ids = {int(im["id"]) for im in gt["images"]}
     gt_cat_by_name = {normalise_name(c["name"]): int(c["id"]) for c in gt["categories"]}
     out = PreparedPredictions([])
@@ -90,6 +94,8 @@ def prepare_predictions(gt: dict, pred: Any) -> PreparedPredictions:
             cat_map[int(c["id"])] = gt_cat_by_name.get(normalise_name(str(c["name"])))
         anns = []
         for a in pred["annotations"]:
+            if a.get("iscrowd", 0):  # a crowd (ignore) region is not a prediction
+                continue
             im = img_map.get(int(a["image_id"])) if img_map else (int(a["image_id"]) if int(a["image_id"]) in gt_img_ids else None)
             if im is None:
                 out.dropped_unknown_image += 1

@@ -12,6 +12,10 @@ dataset), ``class_probs`` (K+1 floats, background first, summing to 1) and ``sco
 - ``self-training``: one annotation per detection with ``score >= threshold``, its own mask,
   label and score, ``class_probs`` one-hot on the label, and a fresh ``instance_id`` each (no
   association across views).
+
+Ignore regions (:func:`ignore_annotations`) are crowd annotations: ``iscrowd: 1``, the box as
+``bbox`` and as a polygon ``segmentation``, the detection's ``category_id`` and ``score``, and
+``ignore_region: true``; no ``instance_id`` or ``class_probs``. They are not labels.
 """
 
 from __future__ import annotations
@@ -98,5 +102,37 @@ def detection_annotations(dets: FrameDetections, threshold: float, image_id: int
             "bbox": coco_io.bbox_from_mask(m), "area": float(area), "segmentation": label_image_rles(m.view(np.int8), np.array([1]))[0],
             "instance_id": first_instance_id + k, "class_probs": one_hot(lab, C),
             "score": round(float(dets.scores[n]), PROB_DECIMALS),
+        })
+    return out
+
+
+def ignore_annotations(boxes: np.ndarray, labels: np.ndarray, scores: np.ndarray, label_boxes: np.ndarray,
+                       image_id: int, first_ann_id: int, max_iou: float = 0.5) -> list[dict[str, Any]]:
+    """Crowd annotations (ignore regions) for one frame's unsure detections.
+
+    Args:
+        boxes: (N, 4) xywh px boxes of the detections below the method's threshold.
+        labels: (N,) their classes (1..K).
+        scores: (N,) their scores.
+        label_boxes: (L, 4) xywh px boxes of the frame's labels; a detection overlapping one of
+            them with IoU >= ``max_iou`` is already labelled and gets no region.
+        image_id: the frame's COCO image id.
+        first_ann_id: id of the first annotation.
+        max_iou: see ``label_boxes``.
+    """
+    from lookaround_cli.evaluation.label_quality import box_iou_xywh
+
+    boxes = np.asarray(boxes, np.float64).reshape(-1, 4)
+    keep = np.ones(len(boxes), bool)
+    if len(boxes) and len(label_boxes):
+        keep = box_iou_xywh(boxes, label_boxes).max(axis=1) < max_iou
+    out = []
+    for n in np.flatnonzero(keep & (boxes[:, 2] > 0) & (boxes[:, 3] > 0)).tolist():
+        x, y, w, h = (round(float(v), 2) for v in boxes[n])
+        out.append({
+            "id": first_ann_id + len(out), "image_id": int(image_id), "category_id": int(labels[n]), "iscrowd": 1,
+            "ignore_region": True, "bbox": [x, y, w, h], "area": float(w * h),
+            "segmentation": [[x, y, x + w, y, x + w, y + h, x, y + h]],
+            "score": round(float(scores[n]), PROB_DECIMALS),
         })
     return out

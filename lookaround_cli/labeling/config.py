@@ -81,6 +81,14 @@ class LabelConfig:
             objects the detector agrees on across views and drops one-off mistakes and mask bleed,
             which the projection would otherwise copy into every view.
         support_iou: box IoU at which a detection supports a projection (our choice: 0.3).
+        ignore_score_threshold: detections scoring from this up to the method's own threshold
+            (``map_score_threshold`` or ``self_training_threshold``), and not overlapping a label
+            of their frame (box IoU >= 0.5), are written as ignore regions: COCO crowd
+            annotations (``iscrowd: 1``, box polygon) that fine-tuning trains neither as object
+            nor as background (:mod:`lookaround_cli.detection.ignore`). Our addition, not the
+            paper's (our choice: 0.1; None writes none): the labels of a frame miss most of the
+            objects the detector is unsure of, and without ignore regions every such object
+            trains as background, so the classes the detector is least sure of are unlearnt.
         gt_confidence: probability of the true class of ``--detections gt`` detections (the
             rest goes to background; 1.0 = one-hot).
         noise: keyword arguments of :class:`lookaround_cli.mapping.noise.ViewDependentNoise` for
@@ -110,6 +118,7 @@ class LabelConfig:
     floor_clearance: float | None = 0.10
     min_view_support: float | None = 0.3
     support_iou: float = 0.3
+    ignore_score_threshold: float | None = 0.1
     gt_confidence: float = 1.0
     noise: dict[str, Any] = field(default_factory=dict)
     depth_cache_mb: int = 512
@@ -132,6 +141,8 @@ class LabelConfig:
             raise InputError(f"floor_clearance must be >= 0 m or None, got {self.floor_clearance}")
         if self.min_view_support is not None and not 0 <= self.min_view_support <= 1:
             raise InputError(f"min_view_support must be in [0, 1] or None, got {self.min_view_support}")
+        if self.ignore_score_threshold is not None and not 0 <= self.ignore_score_threshold <= 1:
+            raise InputError(f"ignore_score_threshold must be in [0, 1] or None, got {self.ignore_score_threshold}")
         if not 0 < self.support_iou <= 1:
             raise InputError(f"support_iou must be in (0, 1], got {self.support_iou}")
         if self.merge_rule not in ("mean", "max"):

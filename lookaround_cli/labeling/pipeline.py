@@ -35,7 +35,7 @@ from lookaround_cli.errors import InputError, OutputExistsError
 from lookaround_cli.io import coco as coco_io
 from lookaround_cli.io.atomic import write_json_atomic
 from lookaround_cli.io.dataset import Dataset
-from lookaround_cli.labeling.annotate import detection_annotations, projection_annotations
+from lookaround_cli.labeling.annotate import detection_annotations, ignore_annotations, projection_annotations
 from lookaround_cli.labeling.config import LabelConfig
 from lookaround_cli.labeling.consolidate import CoDetections, codetection_groups, merge_instances
 from lookaround_cli.labeling.projection import FrameProjection, RenderSet, instances_in_view, project_frame
@@ -265,6 +265,16 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
     support_pass = cfg.uses_map and cfg.min_view_support is not None
     total = len(ds) * ((3 if support_pass else 2) if cfg.uses_map else 1)
     done_map = done_support = done_proj = 0
+    # detections below the threshold, kept for the ignore regions
+    low_boxes: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+
+    def unsure(i: int, dets: FrameDetections, keep: np.ndarray) -> None:
+        if cfg.ignore_score_threshold is None:
+            return
+        low = ~keep & (dets.scores >= cfg.ignore_score_threshold)
+        if low.any():
+            low_boxes[i] = (_xywh(dets)[low], dets.labels[low], dets.scores[low])
+
     try:
         for g in groups:
             gr = GroupResult(g.name, g.frames)
@@ -277,6 +287,7 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
                     keep = dets.scores >= threshold
                     n_raw[i] = int(keep.sum())
                     raw_boxes[i] = (_xywh(dets)[keep], dets.labels[keep], dets.scores[keep])
+                    unsure(i, dets, keep)
                     t0 = time.perf_counter()
                     anns = detection_annotations(dets, threshold, i + 1, len(annotations) + 1, next_instance)
                     timer.add("annotate_s", time.perf_counter() - t0)
@@ -310,6 +321,7 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
                 keep = dets.scores >= threshold
                 n_raw[i] = int(keep.sum())
                 raw_boxes[i] = (_xywh(dets)[keep], dets.labels[keep], dets.scores[keep])
+                unsure(i, dets, keep)
                 if i in samples:
                     sample_raw[i] = dets.select(keep)
                 t0 = time.perf_counter()
@@ -432,9 +444,14 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
         if recorder is not None:
             recorder.abort()
         raise
+    ignored = _ignore_regions(low_boxes, annotations)
     # Summary.
     summary = LabelSummary(method=cfg.method, detections=source.name, frames=len(ds), episodes=len(groups))
     summary.labels = len(annotations)
+    summary.ignore_regions = len(ignored)
+    if cfg.ignore_score_threshold is not None:
+        summary.notes.append(f"ignore regions: {len(ignored)} unlabelled detection(s) scoring {cfg.ignore_score_threshold:g} to "
+                             f"{threshold:g}, written as crowd annotations (ignore_score_threshold)")
     summary.labels_per_frame = LabelSummary.per_frame_stats(n_lab)
     per_class = np.bincount(np.array([a["category_id"] for a in annotations], np.int64), minlength=K + 1)
     summary.labels_per_class = {c: int(per_class[k + 1]) for k, c in enumerate(classes)}
@@ -465,7 +482,7 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
         "instance_ids": {r.name: [r.id_offset, r.id_offset + (len(r.instances) if r.instances is not None else 0)] for r in results}
         if cfg.uses_map else "one per annotation",
     }
-    coco = coco_io.make_coco(images, annotations, classes, info)
+    coco = coco_io.make_coco(images, annotations + ignored, classes, info)
     if gt is not None:
         from lookaround_cli.evaluation.label_quality import label_quality
 
@@ -501,6 +518,21 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
     write_json_atomic(summary_path, {"output": str(out), "artefacts": str(art_dir) if want_art else None,
                                      "groups": {r.name: r.artefacts for r in results}, **summary.to_dict()})
     return LabelResult(out, coco, summary, results, art_dir if want_art else None, summary_path)
+
+
+def _ignore_regions(low_boxes: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]], annotations: list[dict]) -> list[dict]:
+    """Crowd annotations for the unsure detections of each frame (ids after the labels')."""
+    if not low_boxes:
+        return []
+    by_image: dict[int, list[list[float]]] = {}
+    for a in annotations:
+        by_image.setdefault(int(a["image_id"]), []).append(a["bbox"])
+    out: list[dict] = []
+    for i in sorted(low_boxes):
+        b, lab, sc = low_boxes[i]
+        lb = np.asarray(by_image.get(i + 1, []), np.float64).reshape(-1, 4)
+        out.extend(ignore_annotations(b, lab, sc, lb, i + 1, len(annotations) + len(out) + 1))
+    return out
 
 
 def _frame_low_height(depth: np.ndarray, intr, T: np.ndarray, stride: int = 16) -> float:

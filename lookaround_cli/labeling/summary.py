@@ -25,6 +25,7 @@ class LabelSummary:
             method's threshold).
         frames_gained: frames with labels but no detection (the detector saw nothing there).
         frames_lost: frames with detections but no label.
+        ignore_regions: crowd annotations written for unsure detections (not labels).
         instances: 3D instances (None for self-training).
         instances_per_class: class name -> instances.
         mean_disagreement: mean entropy (nats) of the instances' consistent probabilities.
@@ -46,6 +47,7 @@ class LabelSummary:
     frames_with_detections: int = 0
     frames_gained: int = 0
     frames_lost: int = 0
+    ignore_regions: int = 0
     instances: int | None = None
     instances_per_class: dict[str, int] | None = None
     mean_disagreement: float | None = None
@@ -67,7 +69,7 @@ class LabelSummary:
             "labels_per_frame": {"mean": self.labels_per_frame[0], "min": self.labels_per_frame[1], "max": self.labels_per_frame[2]},
             "labels_per_class": dict(self.labels_per_class), "frames_labelled": self.frames_labelled,
             "frames_with_detections": self.frames_with_detections, "frames_gained": self.frames_gained,
-            "frames_lost": self.frames_lost, "instances": self.instances, "instances_per_class": self.instances_per_class,
+            "frames_lost": self.frames_lost, "ignore_regions": self.ignore_regions, "instances": self.instances, "instances_per_class": self.instances_per_class,
             "mean_disagreement": self.mean_disagreement, "reward": dict(self.reward), "quality": self.quality,
             "timing": dict(self.timing), "notes": list(self.notes),
         }
@@ -86,6 +88,7 @@ class LabelSummary:
         t.add_row("frames labelled / with detections", f"{self.frames_labelled} / {self.frames_with_detections}")
         t.add_row("frames gained (labels, no detection)", str(self.frames_gained))
         t.add_row("frames lost (detections, no label)", str(self.frames_lost))
+        t.add_row("ignore regions (unsure detections)", str(self.ignore_regions))
         if self.instances is not None:
             t.add_row("3D instances", str(self.instances))
             t.add_row("mean disagreement (nats)", "-" if self.mean_disagreement is None else f"{self.mean_disagreement:.3f}")
