@@ -20,7 +20,7 @@ rows:
 columns: [self-training, seal, reconciliation, ground-truth]
 seeds: [0, 1, 2]
 key_rows: [Look Around, best-baseline]
-key_columns: [self-training, seal, reconciliation]
+key_columns: [reconciliation, seal, self-training]   # the first one picks the best baseline row
 explore_detector: detector    # the off-the-shelf detector builds the robot's online map, as on a real robot
 finetune:                     # the same recipe for every cell (TrainConfig keys)
   optimizer: adamw
