@@ -9,12 +9,11 @@ import pytest
 import torch
 import torch.nn.functional as F
 
-from lookaround_cli.detection.checkpoint import model_payload, read_checkpoint, save_checkpoint
+from lookaround_cli.detection.checkpoint import read_checkpoint
 from lookaround_cli.detection.config import LossConfig, compact_config
 from lookaround_cli.detection.distill import Teacher, background_distillation
 from lookaround_cli.detection.engine import TrainConfig, train
 from lookaround_cli.detection.models import build_detector
-from lookaround_cli.detection.synthetic import make_synthetic_dataset
 from lookaround_cli.detection.train_data import LabelledFrames, LabelSource, collate
 from lookaround_cli.detection.train_log import MetricsLog
 from lookaround_cli.errors import InputError
@@ -38,12 +37,8 @@ def test_background_distillation_by_hand() -> None:
 
 
 @pytest.fixture(scope="module")
-def setup(tmp_path_factory):
-    root = tmp_path_factory.mktemp("distill")
-    ds = make_synthetic_dataset(root / "ds", frames=4)
-    torch.manual_seed(0)
-    ckpt = save_checkpoint(root / "init.pt", model_payload(build_detector(CFG.replace(frozen_bn=False)), CFG.replace(frozen_bn=False)))
-    return root, ds, ckpt
+def setup(tiny_finetune):
+    return tiny_finetune
 
 
 def test_teacher_equal_to_student_gives_zero_and_stays_out_of_the_state_dict(setup) -> None:

@@ -7,11 +7,10 @@ import json
 import pytest
 import torch
 
-from lookaround_cli.detection.checkpoint import model_payload, read_checkpoint, save_checkpoint
+from lookaround_cli.detection.checkpoint import read_checkpoint
 from lookaround_cli.detection.config import LossConfig, compact_config
 from lookaround_cli.detection.engine import TrainConfig, train
 from lookaround_cli.detection.models import build_detector
-from lookaround_cli.detection.synthetic import make_synthetic_dataset
 from lookaround_cli.detection.train_data import LabelledFrames, LabelSource, collate
 from lookaround_cli.errors import InputError, OutputExistsError
 from lookaround_cli.detection.train_log import MetricsLog
@@ -22,12 +21,8 @@ TERMS = ("loss_classifier", "loss_box_reg", "loss_mask", "loss_objectness", "los
 
 
 @pytest.fixture(scope="module")
-def setup(tmp_path_factory):
-    root = tmp_path_factory.mktemp("ft")
-    ds = make_synthetic_dataset(root / "ds", frames=4)
-    torch.manual_seed(0)
-    ckpt = save_checkpoint(root / "init.pt", model_payload(build_detector(CFG.replace(frozen_bn=False)), CFG.replace(frozen_bn=False)))
-    return root, ds, ckpt
+def setup(tiny_finetune):
+    return tiny_finetune
 
 
 def _tiny(**kw) -> TrainConfig:
