@@ -64,6 +64,18 @@ def make_model(arch: str, weights: str | None, losses: LossConfig):
     return build_detector(default_config(arch, min_size=240, max_size=320), losses)
 
 
+def timed_step(model, state: dict, opt: torch.optim.Optimizer, imgs, tg, seed: int) -> float:
+    """Seconds of one training step (forward, backward, ``opt`` step) from the weights ``state``."""
+    model.load_state_dict(state)
+    torch.manual_seed(seed)
+    t0 = time.perf_counter()
+    losses = model(imgs, tg)
+    sum(losses.values()).backward()
+    opt.step()
+    opt.zero_grad(set_to_none=True)
+    return time.perf_counter() - t0
+
+
 def bench_finetune(ds: Dataset, arch: str, weights: str | None, steps: int, micro: int, reps: int) -> dict:
     """Per micro-batch, the fastest of ``reps`` timings of one step with each loss set.
 
@@ -85,16 +97,8 @@ def bench_finetune(ds: Dataset, arch: str, weights: str | None, steps: int, micr
     anchors = []
 
     def one_step(lc: LossConfig, imgs, tg, j: int) -> float:
-        model.load_state_dict(state)
         model.roi_heads.loss_config = lc
-        opt = torch.optim.SGD(params, lr=1e-4, momentum=0.9, weight_decay=1e-5)
-        torch.manual_seed(j)
-        t0 = time.perf_counter()
-        losses = model(imgs, tg)
-        sum(losses.values()).backward()
-        opt.step()
-        opt.zero_grad(set_to_none=True)
-        return time.perf_counter() - t0
+        return timed_step(model, state, torch.optim.SGD(params, lr=1e-4, momentum=0.9, weight_decay=1e-5), imgs, tg, j)
 
     imgs0, tg0 = batches[0]
     one_step(full, imgs0, [{k: v for k, v in t.items() if k != "image_index"} for t in tg0], 0)  # warm-up

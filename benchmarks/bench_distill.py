@@ -26,7 +26,6 @@ import dataclasses
 import json
 import platform
 import sys
-import time
 from pathlib import Path
 
 import torch
@@ -34,6 +33,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from bench_detector import timed_step  # noqa: E402
 from lookaround_cli.detection.checkpoint import build_from_weights, load_weights  # noqa: E402
 from lookaround_cli.detection.config import LossConfig  # noqa: E402
 from lookaround_cli.detection.distill import Teacher  # noqa: E402
@@ -71,7 +71,6 @@ def main() -> None:
     params = [p for p in model.parameters() if p.requires_grad]
 
     def one_step(name: str, imgs, tg, j: int) -> float:
-        model.load_state_dict(state)
         lc = sets[name]
         model.roi_heads.loss_config = lc
         model.rpn.ignore_iof = lc.ignore_iof
@@ -80,14 +79,7 @@ def main() -> None:
         else:
             teacher.detach()
             model.roi_heads.teacher = None
-        opt = torch.optim.AdamW(params, lr=1e-4, weight_decay=1e-4)
-        torch.manual_seed(j)
-        t0 = time.perf_counter()
-        losses = model(imgs, tg)
-        sum(losses.values()).backward()
-        opt.step()
-        opt.zero_grad(set_to_none=True)
-        return time.perf_counter() - t0
+        return timed_step(model, state, torch.optim.AdamW(params, lr=1e-4, weight_decay=1e-4), imgs, tg, j)
 
     one_step("ignore + distill", *batches[0], 0)  # warm-up
     best = {n: [float("inf")] * len(batches) for n in sets}
