@@ -268,12 +268,12 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
     # detections below the threshold, kept for the ignore regions
     low_boxes: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
-    def unsure(i: int, dets: FrameDetections, keep: np.ndarray) -> None:
+    def unsure(i: int, dets: FrameDetections, keep: np.ndarray, xywh: np.ndarray) -> None:
         if cfg.ignore_score_threshold is None:
             return
         low = ~keep & (dets.scores >= cfg.ignore_score_threshold)
         if low.any():
-            low_boxes[i] = (_xywh(dets)[low], dets.labels[low], dets.scores[low])
+            low_boxes[i] = (xywh[low], dets.labels[low], dets.scores[low])
 
     try:
         for g in groups:
@@ -286,8 +286,9 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
                     timer.add("detections_s", time.perf_counter() - t0)
                     keep = dets.scores >= threshold
                     n_raw[i] = int(keep.sum())
-                    raw_boxes[i] = (_xywh(dets)[keep], dets.labels[keep], dets.scores[keep])
-                    unsure(i, dets, keep)
+                    xywh = _xywh(dets)
+                    raw_boxes[i] = (xywh[keep], dets.labels[keep], dets.scores[keep])
+                    unsure(i, dets, keep, xywh)
                     t0 = time.perf_counter()
                     anns = detection_annotations(dets, threshold, i + 1, len(annotations) + 1, next_instance)
                     timer.add("annotate_s", time.perf_counter() - t0)
@@ -320,8 +321,9 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
                 timer.add("detections_s", time.perf_counter() - t0)
                 keep = dets.scores >= threshold
                 n_raw[i] = int(keep.sum())
-                raw_boxes[i] = (_xywh(dets)[keep], dets.labels[keep], dets.scores[keep])
-                unsure(i, dets, keep)
+                xywh = _xywh(dets)
+                raw_boxes[i] = (xywh[keep], dets.labels[keep], dets.scores[keep])
+                unsure(i, dets, keep, xywh)
                 if i in samples:
                     sample_raw[i] = dets.select(keep)
                 t0 = time.perf_counter()
