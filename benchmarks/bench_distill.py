@@ -72,13 +72,11 @@ def main() -> None:
 
     def one_step(name: str, imgs, tg, j: int) -> float:
         lc = sets[name]
-        model.roi_heads.loss_config = lc
-        model.rpn.ignore_iof = lc.ignore_iof
+        model.roi_heads.loss_config = lc  # the RPN reads its ignore_iof from there
         if lc.distill_weight > 0:
             teacher.attach(model)
         else:
             teacher.detach()
-            model.roi_heads.teacher = None
         return timed_step(model, state, torch.optim.AdamW(params, lr=1e-4, weight_decay=1e-4), imgs, tg, j)
 
     one_step("ignore + distill", *batches[0], 0)  # warm-up

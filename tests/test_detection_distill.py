@@ -59,8 +59,7 @@ def test_teacher_equal_to_student_gives_zero_and_stays_out_of_the_state_dict(set
     torch.manual_seed(1)
     assert float(model(images, targets)["loss_distill"].detach()) > 1e-3
     teacher.detach()
-    model.roi_heads.teacher = None
-    assert "loss_distill" not in model(images, targets)
+    assert model.roi_heads.teacher is None and "loss_distill" not in model(images, targets)
 
 
 def _class_prob(model: torch.nn.Module, img: torch.Tensor, boxes: torch.Tensor, k: int) -> float:

@@ -56,6 +56,15 @@ def test_rpn_anchors_inside_the_region_are_not_background(model) -> None:
     labels, _ = model.rpn.assign_targets_to_anchors(anchors, [_target([[65.0, 35.0, 110.0, 80.0]])])
     assert stock_labels[0].tolist() == [1.0, 1.0, 0.0, 0.0, 0.0]
     assert labels[0].tolist() == [1.0, 1.0, -1.0, -1.0, 0.0]
+    # one setting for both stages: the RPN follows the box head's loss config, also in a copy
+    import copy
+    import dataclasses
+
+    twin = copy.deepcopy(model)
+    twin.roi_heads.loss_config = dataclasses.replace(twin.roi_heads.loss_config, ignore_iof=None)
+    off, _ = twin.rpn.assign_targets_to_anchors(anchors, [_target([[65.0, 35.0, 110.0, 80.0]])])
+    assert off[0].tolist() == stock_labels[0].tolist() and model.rpn.ignore_iof == 0.5
+    assert set(twin.state_dict()) == set(model.state_dict())
 
 
 def test_box_head_never_samples_background_inside_the_region(model) -> None:

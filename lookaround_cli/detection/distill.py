@@ -44,6 +44,7 @@ class Teacher:
             p.requires_grad_(False)
         self.features: dict[str, torch.Tensor] | None = None
         self._handle: Any = None
+        self._heads: Any = None
 
     def attach(self, student: nn.Module) -> "Teacher":
         """Compute the teacher's features whenever the student's backbone runs in training."""
@@ -56,14 +57,18 @@ class Teacher:
 
         self.detach()
         self._handle = student.backbone.register_forward_pre_hook(hook)
-        student.roi_heads.teacher = self
+        self._heads = student.roi_heads
+        self._heads.teacher = self
         return self
 
     def detach(self) -> None:
-        """Remove the hook (the student is a plain detector again)."""
+        """Remove the hook and the student's reference (the student is a plain detector again)."""
         if self._handle is not None:
             self._handle.remove()
             self._handle = None
+        if self._heads is not None:
+            self._heads.teacher = None
+            self._heads = None
         self.features = None
 
     def to(self, device: torch.device | str) -> "Teacher":

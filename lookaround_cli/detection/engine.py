@@ -497,7 +497,6 @@ def train(sources: list[LabelSource], out_dir: Path | str, config: TrainConfig =
 
     if teacher is not None:
         teacher.detach()
-        model.roi_heads.teacher = None
     selection: dict[str, Any]
     if info.is_main:
         if config.select == "best-val" and best_path.exists():

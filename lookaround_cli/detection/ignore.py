@@ -13,6 +13,7 @@ is left out of the loss; positives are never affected. The same rule as mmdetect
 from __future__ import annotations
 
 import torch
+from torch import nn
 from torchvision.models.detection.rpn import RegionProposalNetwork
 from torchvision.models.detection.transform import GeneralizedRCNNTransform, resize_boxes
 
@@ -82,23 +83,32 @@ class IgnoreAwareTransform(GeneralizedRCNNTransform):
 class IgnoreAwareRPN(RegionProposalNetwork):
     """torchvision's RPN whose background anchors inside ignore boxes are not sampled.
 
-    Attributes:
-        ignore_iof: see :func:`inside_ignore` (None: the stock RPN).
+    Its threshold is the box head's ``loss_config.ignore_iof`` (one setting for both stages),
+    read at every forward.
     """
 
-    ignore_iof: float | None = None
-
     @staticmethod
-    def from_rpn(stock: RegionProposalNetwork, ignore_iof: float | None) -> "IgnoreAwareRPN":
-        """Wrap the submodules and settings of a stock RPN (same state-dict keys)."""
+    def from_rpn(stock: RegionProposalNetwork, heads: nn.Module) -> "IgnoreAwareRPN":
+        """Wrap the submodules and settings of a stock RPN (same state-dict keys).
+
+        Args:
+            stock: torchvision's RPN.
+            heads: the box head whose ``loss_config`` holds ``ignore_iof``.
+        """
         new = IgnoreAwareRPN.__new__(IgnoreAwareRPN)
         new.__dict__.update(stock.__dict__)
-        new.ignore_iof = ignore_iof
+        # a plain list, so that the heads are not registered (and saved) a second time
+        new._heads = [heads]
         return new
+
+    @property
+    def ignore_iof(self) -> float | None:
+        """See :func:`inside_ignore` (None: the stock RPN)."""
+        return self._heads[0].loss_config.ignore_iof
 
     def assign_targets_to_anchors(self, anchors, targets):  # type: ignore[override]
         labels, matched = super().assign_targets_to_anchors(anchors, targets)
-        if self.ignore_iof:
-            labels = [ignore_background(lab, a, t.get(IGNORE_KEY), self.ignore_iof)
-                      for lab, a, t in zip(labels, anchors, targets)]
+        iof = self.ignore_iof
+        if iof:
+            labels = [ignore_background(lab, a, t.get(IGNORE_KEY), iof) for lab, a, t in zip(labels, anchors, targets)]
         return labels, matched

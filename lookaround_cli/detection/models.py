@@ -137,7 +137,7 @@ def build_detector(cfg: ModelConfig, loss_config: LossConfig | None = None) -> M
     model = build_stock_model(cfg)
     model.roi_heads = ProbRoIHeads.from_roi_heads(model.roi_heads, box_feature_dim(cfg), cfg.embed_hidden,
                                                   cfg.embed_dim, loss_config)
-    model.rpn = IgnoreAwareRPN.from_rpn(model.rpn, model.roi_heads.loss_config.ignore_iof)
+    model.rpn = IgnoreAwareRPN.from_rpn(model.rpn, model.roi_heads)
     model.transform = IgnoreAwareTransform.from_transform(model.transform)
     if cfg.frozen_bn:
         freeze_batchnorm(model)
