@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from lookaround_cli.bundled import find_bundled
 from lookaround_cli.config_file import apply_to_dataclass, load_config_file
 from lookaround_cli.errors import InputError
 
@@ -24,18 +25,17 @@ COLUMN_LOSSES = {"self-training": (False, False), "seal": (False, False), "recon
                  "ground-truth": (False, False)}
 #: The row name that stands for "the best baseline row" in ``key_rows``.
 BEST_BASELINE = "best-baseline"
-#: The source checkout (``data_samples/``, ``policies/``): relative paths not found in the current
-#: directory are looked up here, so the bundled presets run from anywhere.
-REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
 def resolve_path(path: str) -> str:
-    """``path`` as given when it exists (or is not a path), else relative to :data:`REPO_ROOT` if it exists there."""
+    """``path`` as given when it exists (or is not a path), else the bundled file of that relative path
+    (:func:`lookaround_cli.bundled.find_bundled`: the checkout's or the installed ``data_samples/``,
+    ``policies/``), so the bundled presets run from anywhere."""
     p = Path(path)
     if p.is_absolute() or p.exists():
         return path
-    alt = REPO_ROOT / p
-    return str(alt) if alt.exists() else path  # generator specs (shifted:300) never exist as files
+    alt = find_bundled(p)
+    return str(alt) if alt is not None else path  # generator specs (shifted:300) never exist as files
 
 
 @dataclass(frozen=True)

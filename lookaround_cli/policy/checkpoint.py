@@ -25,6 +25,7 @@ import numpy as np
 import torch
 from gymnasium import spaces
 
+from lookaround_cli.bundled import find_bundled
 from lookaround_cli.errors import InputError
 from lookaround_cli.io.atomic import write_bytes_atomic
 from lookaround_cli.policy.config import ObservationConfig
@@ -33,8 +34,6 @@ from lookaround_cli.policy.observation import CHANNELS
 
 FORMAT = "lookaround-goal-policy"
 VERSION = 1
-#: The policy committed with the package.
-BUNDLED_DIR = Path(__file__).resolve().parents[2] / "policies"
 
 
 def observation_space(cfg: ObservationConfig) -> spaces.Box:
@@ -109,7 +108,10 @@ def resolve_policy_path(spec: str | Path) -> Path:
         InputError: if nothing matches.
     """
     p = Path(spec)
-    cands = [p, p / "policy.pt", BUNDLED_DIR / str(spec) / "policy.pt", BUNDLED_DIR / f"{spec}.pt"]
+    cands = [p, p / "policy.pt"]
+    if not p.is_absolute() and len(p.parts) == 1:  # a bundled name (policies/NAME)
+        cands += [b for b in (find_bundled(Path("policies") / str(spec) / "policy.pt"),
+                              find_bundled(Path("policies") / f"{spec}.pt")) if b is not None]
     if p.is_dir() and not (p / "policy.pt").is_file():
         latest = p / "checkpoints" / "latest.zip"
         cands.insert(1, latest)
