@@ -34,3 +34,6 @@ finetune:                     # the same recipe for every cell (TrainConfig keys
   skip_unlabelled: true      # frames without a label are mostly missed objects, not negatives (README)
   distill_weight: 1.0        # keep the starting detector's view on background proposals (README)
 jobs: 2
+label:                        # LabelConfig keys for every map column, chosen on the validation scenes shifted:302-303 (README)
+  merge_codetected: true      # one instance for an object the detector calls one class from some sides, another from others
+  min_view_support: 0.2       # keep objects confidently detected in a fifth of the views that see them

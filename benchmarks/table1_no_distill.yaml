@@ -35,3 +35,4 @@ finetune:                     # the same recipe for every cell (TrainConfig keys
   skip_unlabelled: true      # frames without a label are mostly missed objects, not negatives (README)
   distill_weight: 0.0        # as committed: no background distillation
 jobs: 2
+label: {}                       # as committed: the LabelConfig defaults (separate instances, view support 0.3)

@@ -57,7 +57,7 @@ def test_the_wheel_carries_the_bundled_files(wheel: Path) -> None:
 def test_an_installed_prefix_is_found_without_the_checkout(wheel: Path, tmp_path: Path,
                                                            monkeypatch: pytest.MonkeyPatch) -> None:
     prefix = tmp_path / "prefix"
-    r = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-compile", "--prefix", str(prefix),
+    r = subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-compile", "--ignore-installed", "--prefix", str(prefix),
                         str(wheel)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr[-2000:]
     share = prefix / "share" / "lookaround"

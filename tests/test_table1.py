@@ -75,6 +75,12 @@ def test_config_file_yaml_and_errors(tmp_path: Path) -> None:
     cfg = load_table1_config(p)
     assert cfg.steps_per_scene == 7 and [r.name for r in cfg.rows] == ["RG", "frontier"] and cfg.rows[1].baseline
     assert cfg.finetune["epochs"] == 1 and cfg.finetune["optimizer"] == Table1Config().finetune["optimizer"]
+    # the Table I label settings, unless a file's label table replaces them (an empty one: the label defaults)
+    assert cfg.label == {"merge_codetected": True, "min_view_support": 0.2}
+    p.write_text("label: {}\n")
+    assert load_table1_config(p).label == {}
+    p.write_text("label: {min_view_support: 0.5}\n")
+    assert load_table1_config(p).label == {"min_view_support": 0.5}
     p.write_text("colums: [seal]\n")
     with pytest.raises(InputError, match="unknown option"):
         load_table1_config(p)
@@ -126,7 +132,7 @@ def test_quick_path_produces_a_finite_table_and_resumes(tmp_path: Path, monkeypa
         run_table1(dataclasses.replace(cfg, test_views=5), out, log=lambda m: None)
     # so does a change of the resolved label config (config.json records it, defaults included)
     rec = json.loads((out / "config.json").read_text())["label"]["reconciliation"]
-    assert rec["min_view_support"] == 0.3 and rec["floor_clearance"] == 0.1
+    assert rec["min_view_support"] == 0.2 and rec["merge_codetected"] is True and rec["floor_clearance"] == 0.1
     from lookaround_cli.bench.table1 import Table1Run
     from lookaround_cli.labeling.config import LabelConfig
 

@@ -71,6 +71,15 @@ def _default_finetune() -> dict[str, Any]:
             "workers": 0, "threads": 1, "select": "last", "skip_unlabelled": True, "distill_weight": 1.0}
 
 
+def _default_label() -> dict[str, Any]:
+    # Both chosen on validation scenes (shifted:302, shifted:303), not on the explore or test scenes
+    # (README, Table I). Merging co-detected instances reconciles objects that the detector calls
+    # one class from some sides and another from others (a couch seen as a tv), which same-class
+    # components split into overlapping labels of both classes; a view support of 0.2 keeps objects
+    # that are confidently detected in a fifth of the views that see them (0.3 dropped half of them).
+    return {"merge_codetected": True, "min_view_support": 0.2}
+
+
 @dataclass(frozen=True)
 class Table1Config:
     """The whole experiment.
@@ -94,7 +103,8 @@ class Table1Config:
         goal_interval: most steps spent on one goal.
         finetune: :class:`~lookaround_cli.detection.engine.TrainConfig` keys shared by every cell
             (the soft/triplet switches are set per column).
-        label: :class:`~lookaround_cli.labeling.config.LabelConfig` keys shared by every label method.
+        label: :class:`~lookaround_cli.labeling.config.LabelConfig` keys shared by every label method
+            (default: merged co-detected instances, view support 0.2; a file's ``label`` table replaces them).
         detect_batch: images per detector forward pass.
         jobs: cells fine-tuned in parallel processes (each with ``finetune.threads`` torch threads).
         picture_scene: the explore scene whose trajectories are drawn side by side (default: the first).
@@ -115,7 +125,7 @@ class Table1Config:
     explore_detector: str = "detector"
     goal_interval: int = 20
     finetune: dict[str, Any] = field(default_factory=_default_finetune)
-    label: dict[str, Any] = field(default_factory=dict)
+    label: dict[str, Any] = field(default_factory=_default_label)
     detect_batch: int = 2
     jobs: int = 2
     picture_scene: str | None = None
