@@ -76,7 +76,8 @@ def _default_label() -> dict[str, Any]:
     # (README, Table I). Merging co-detected instances reconciles objects that the detector calls
     # one class from some sides and another from others (a couch seen as a tv), which same-class
     # components split into overlapping labels of both classes; a view support of 0.2 keeps objects
-    # that are confidently detected in a fifth of the views that see them (0.3 dropped half of them).
+    # that are confidently detected in a fifth of the views that see them (0.3 dropped every object of
+    # one validation scene).
     return {"merge_codetected": True, "min_view_support": 0.2}
 
 
