@@ -1,0 +1,95 @@
+"""Choose a Table I fine-tuning setting on validation scenes, on fixed frames and labels.
+
+Fine-tuning seeds move a Table I cell by only 0.1-0.2 points on fixed data
+(``benchmarks/table1_finetune_noise.py``), so one setting can be compared with another on the same
+first-seed frames and labels. This reruns chosen cells of a finished run with one fine-tuning key
+set to each of several values and scores them on *validation* test scenes (other scenes of the same
+family, neither explored nor in the table's test set), so that the choice does not look at the test
+set.
+
+Run (after the table)::
+
+    .venv/bin/python benchmarks/table1_finetune_sweep.py --config benchmarks/table1.yaml \\
+        --run benchmarks/results/table1 --cells "Look Around/reconciliation" "frontier/reconciliation" \\
+        --key distill_weight --values 0 0.5 1 2 4 --val-scenes shifted:110 shifted:111
+
+Writes ``RUN/finetune_sweep/KEY.json`` and ``.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import statistics
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import yaml
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from lookaround_cli.bench.config import load_table1_config  # noqa: E402
+from lookaround_cli.bench.table1 import Cell, Table1Run, run_cell, slug  # noqa: E402
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--config", type=Path, required=True, help="the table1 config the run was made with")
+    ap.add_argument("--run", type=Path, required=True, help="a finished table1 output folder")
+    ap.add_argument("--cells", nargs="+", required=True, help='"ROW/COLUMN" (first-seed data and labels)')
+    ap.add_argument("--key", required=True, help="a finetune (TrainConfig) key, e.g. distill_weight")
+    ap.add_argument("--values", nargs="+", required=True, help="values (YAML scalars)")
+    ap.add_argument("--val-scenes", nargs="+", required=True, help="validation test scenes (not in the table)")
+    ap.add_argument("--jobs", type=int, default=2)
+    args = ap.parse_args()
+    run = Table1Run(load_table1_config(args.config), args.run)
+    if json.loads((args.run / "config.json").read_text()).get("config") != run.config_doc()["config"]:
+        raise SystemExit(f"error: {args.run} was not made with {args.config}")
+    cfg = run.cfg
+    clash = set(args.val_scenes) & (set(cfg.test_scenes) | set(cfg.explore_scenes))
+    if clash:
+        raise SystemExit(f"error: validation scenes {sorted(clash)} are explore or test scenes of the table")
+    val_run = Table1Run(dataclasses.replace(cfg, test_scenes=tuple(args.val_scenes)), args.run)
+    val_sets = val_run.test_sets()
+    values = [yaml.safe_load(v) for v in args.values]
+    out_dir = args.run / "finetune_sweep" / args.key
+    first = cfg.seeds[0]
+    jobs, keys = [], []
+    for spec in args.cells:
+        row, column = spec.split("/")
+        for v in values:
+            a = run.cell_args(Cell(row, column, first), val_sets)
+            a["finetune"] = {**a["finetune"], args.key: v}
+            a["out"] = str(out_dir / slug(row) / slug(column) / f"{args.key}={v}")
+            jobs.append(a)
+            keys.append((spec, v))
+    with ProcessPoolExecutor(args.jobs) as ex:
+        results = list(ex.map(run_cell, jobs))
+    table: dict[str, dict[str, float]] = {}
+    for (spec, v), r in zip(keys, results):
+        table.setdefault(spec, {})[str(v)] = 100 * r["map50"]
+        print(f"{spec}: {args.key}={v}: validation mAP@50 {100 * r['map50']:.2f}", flush=True)
+    current = cfg.finetune.get(args.key)
+    mean = {str(v): statistics.mean(table[s][str(v)] for s in table) for v in values}
+    lines = [f"# Table I fine-tuning sweep: `{args.key}` on validation scenes", "",
+             f"First-seed frames and labels of `{args.run}`, fine-tuned with `{args.key}` set to each value (the table "
+             f"uses {current}); box mAP@50 (%) on {cfg.test_views} views of each of {', '.join(args.val_scenes)} "
+             "(validation scenes: neither explored nor in the table's test set). "
+             "`python benchmarks/table1_finetune_sweep.py` (its docstring gives the command).", "",
+             "| cell | " + " | ".join(f"{args.key} = {v}" for v in values) + " |", "|---|" + "---:|" * len(values)]
+    for spec, row in table.items():
+        lines.append(f"| {spec} | " + " | ".join(f"{row[str(v)]:.2f}" for v in values) + " |")
+    lines.append("| mean | " + " | ".join(f"{mean[str(v)]:.2f}" for v in values) + " |")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    (out_dir.parent / f"{args.key}.json").write_text(json.dumps(
+        {"run": str(args.run), "key": args.key, "values": values, "val_scenes": args.val_scenes,
+         "test_views": cfg.test_views, "table_value": current, "map50": table, "mean": mean}, indent=1) + "\n")
+    (out_dir.parent / f"{args.key}.md").write_text("\n".join(lines) + "\n")
+
+
+if __name__ == "__main__":
+    main()
