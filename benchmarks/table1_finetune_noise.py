@@ -53,6 +53,7 @@ def main() -> None:
             a = run.cell_args(Cell(row, column, first), test_sets)
             a["finetune"] = {**a["finetune"], "seed": s}
             a["out"] = str(out_dir / slug(row) / slug(column) / f"data{first}-finetune{s}")
+            a["eval_name"] = f"t1noise-{slug(row)}-{slug(column)}-s{first}-ft{s}"
             jobs.append(a)
             keys.append((row, column, s))
     with ProcessPoolExecutor(args.jobs) as ex:

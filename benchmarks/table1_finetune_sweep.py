@@ -1,8 +1,8 @@
 """Choose a Table I fine-tuning setting on validation scenes, on fixed frames and labels.
 
-Fine-tuning seeds move a Table I cell by only 0.1-0.2 points on fixed data
-(``benchmarks/table1_finetune_noise.py``), so one setting can be compared with another on the same
-first-seed frames and labels. This reruns chosen cells of a finished run with one fine-tuning key
+Fine-tuning seeds alone move a Table I cell by a standard deviation of 0.1-0.7 points on fixed data
+(``benchmarks/table1_finetune_noise.py``), far less than the table's seeds, so settings are compared
+on the same first-seed frames and labels. This reruns chosen cells of a finished run with one fine-tuning key
 set to each of several values and scores them on *validation* test scenes (other scenes of the same
 family, neither explored nor in the table's test set), so that the choice does not look at the test
 set.
@@ -65,6 +65,7 @@ def main() -> None:
             a = run.cell_args(Cell(row, column, first), val_sets)
             a["finetune"] = {**a["finetune"], args.key: v}
             a["out"] = str(out_dir / slug(row) / slug(column) / f"{args.key}={v}")
+            a["eval_name"] = f"t1sweep-{slug(row)}-{slug(column)}-s{first}-{slug(args.key)}-{slug(str(v))}"
             jobs.append(a)
             keys.append((spec, v))
     with ProcessPoolExecutor(args.jobs) as ex:

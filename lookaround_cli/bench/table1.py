@@ -292,7 +292,9 @@ def run_cell(args: dict[str, Any]) -> dict[str, Any]:
     res = train(srcs, out / "finetune", cfg, init_weights=args["weights"], overwrite=True)
     t_train = time.time() - t0
     row, column, seed = args["cell"]
-    name = f"t1-{slug(row)}-{slug(column)}-s{seed}"
+    # the test sets' prediction cache is named per run: reruns of a cell with other settings (the
+    # benchmarks' sweeps) pass their own name, so that two of them scored at once never share one
+    name = args.get("eval_name") or f"t1-{slug(row)}-{slug(column)}-s{seed}"
     ev = evaluate_on(str(res.model_path), args["test_sets"], name, out / "eval", cfg.threads, args["detect_batch"])
     result = {"row": row, "column": column, "seed": seed, **ev, "train": {"steps": res.steps, "images_per_s": res.images_per_s,
               "epochs": res.epochs_done, "data": res.data, "wall_s": round(t_train, 1)},
