@@ -15,51 +15,29 @@ Writes ``RUN/finetune_noise/finetune_noise.json`` and ``.md`` (per-run eval repo
 
 from __future__ import annotations
 
-import argparse
 import json
-import os
 import statistics
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from lookaround_cli.bench.config import load_table1_config  # noqa: E402
-from lookaround_cli.bench.table1 import Cell, Table1Run, run_cell, slug  # noqa: E402
+from table1_rerun import open_run, rerun_cells, rerun_parser  # noqa: E402
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--config", type=Path, required=True, help="the table1 config the run was made with")
-    ap.add_argument("--run", type=Path, required=True, help="a finished table1 output folder")
-    ap.add_argument("--cells", nargs="+", required=True, help='"ROW/COLUMN" (first-seed data and labels)')
+    ap = rerun_parser(__doc__)
     ap.add_argument("--seeds", nargs="+", type=int, default=[1, 2], help="fine-tuning seeds to add")
-    ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args()
     doc = json.loads((args.run / "table1.json").read_text())
-    run = Table1Run(load_table1_config(args.config), args.run)
-    if json.loads((args.run / "config.json").read_text()).get("config") != run.config_doc()["config"]:
-        raise SystemExit(f"error: {args.run} was not made with {args.config}")
-    cfg = run.cfg
-    test_sets = run.test_sets()
-    out_dir = args.run / "finetune_noise"
-    first = cfg.seeds[0]
-    jobs, keys = [], []
-    for spec in args.cells:
-        row, column = spec.split("/")
-        for s in args.seeds:
-            a = run.cell_args(Cell(row, column, first), test_sets)
-            a["finetune"] = {**a["finetune"], "seed": s}
-            a["out"] = str(out_dir / slug(row) / slug(column) / f"data{first}-finetune{s}")
-            a["eval_name"] = f"t1noise-{slug(row)}-{slug(column)}-s{first}-ft{s}"
-            jobs.append(a)
-            keys.append((row, column, s))
-    with ProcessPoolExecutor(args.jobs) as ex:
-        results = list(ex.map(run_cell, jobs))
+    run = open_run(args.config, args.run)
+    first = run.cfg.seeds[0]
+    variants = [(f"data{first}-finetune{s}", {"seed": s}) for s in args.seeds]
+    done = rerun_cells(run, args.cells, variants, run.test_sets(), args.run / "finetune_noise", "t1noise", args.jobs)
     cells = {}
-    for (row, column, s), r in zip(keys, results):
+    seed_of = {name: v["seed"] for name, v in variants}
+    for spec, name, r in done:
+        row, column, s = *spec.split("/"), seed_of[name]
         base = next(c for c in doc["cells"] if c["row"] == row and c["column"] == column and c["seed"] == first)
         e = cells.setdefault(f"{row}/{column}", {"data_seed": first, "finetune_seeds": {str(first): base["map50"]}})
         e["finetune_seeds"][str(s)] = r["map50"]
@@ -78,6 +56,7 @@ def main() -> None:
         e["table_std"] = st.get("std")  # the table's numbers are percent already
         table_std = "-" if e["table_std"] is None else f"{e['table_std']:.2f}"
         lines.append(f"| {name} | " + " | ".join(f"{v:.2f}" for v in vals) + f" | {e['mean']:.2f} ± {e['std']:.2f} | {table_std} |")
+    out_dir = args.run / "finetune_noise"
     (out_dir / "finetune_noise.json").write_text(json.dumps({"run": str(args.run), "cells": cells}, indent=1) + "\n")
     (out_dir / "finetune_noise.md").write_text("\n".join(lines) + "\n")
 

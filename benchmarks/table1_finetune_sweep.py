@@ -18,60 +18,41 @@ Writes ``RUN/finetune_sweep/KEY.json`` and ``.md``.
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
-import os
 import statistics
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import yaml
 
-os.environ.setdefault("OMP_NUM_THREADS", "1")
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from lookaround_cli.bench.config import load_table1_config  # noqa: E402
-from lookaround_cli.bench.table1 import Cell, Table1Run, run_cell, slug  # noqa: E402
+from table1_rerun import open_run, rerun_cells, rerun_parser  # noqa: E402  (puts the checkout on sys.path)
+
+from lookaround_cli.bench.table1 import Table1Run  # noqa: E402
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    ap.add_argument("--config", type=Path, required=True, help="the table1 config the run was made with")
-    ap.add_argument("--run", type=Path, required=True, help="a finished table1 output folder")
-    ap.add_argument("--cells", nargs="+", required=True, help='"ROW/COLUMN" (first-seed data and labels)')
+    ap = rerun_parser(__doc__)
     ap.add_argument("--key", required=True, help="a finetune (TrainConfig) key, e.g. distill_weight")
     ap.add_argument("--values", nargs="+", required=True, help="values (YAML scalars)")
     ap.add_argument("--val-scenes", nargs="+", required=True, help="validation test scenes (not in the table)")
-    ap.add_argument("--jobs", type=int, default=2)
     args = ap.parse_args()
-    run = Table1Run(load_table1_config(args.config), args.run)
-    if json.loads((args.run / "config.json").read_text()).get("config") != run.config_doc()["config"]:
-        raise SystemExit(f"error: {args.run} was not made with {args.config}")
+    run = open_run(args.config, args.run)
     cfg = run.cfg
     clash = set(args.val_scenes) & (set(cfg.test_scenes) | set(cfg.explore_scenes))
     if clash:
         raise SystemExit(f"error: validation scenes {sorted(clash)} are explore or test scenes of the table")
-    val_run = Table1Run(dataclasses.replace(cfg, test_scenes=tuple(args.val_scenes)), args.run)
-    val_sets = val_run.test_sets()
+    val_sets = Table1Run(dataclasses.replace(cfg, test_scenes=tuple(args.val_scenes)), args.run).test_sets()
     values = [yaml.safe_load(v) for v in args.values]
     out_dir = args.run / "finetune_sweep" / args.key
-    first = cfg.seeds[0]
-    jobs, keys = [], []
-    for spec in args.cells:
-        row, column = spec.split("/")
-        for v in values:
-            a = run.cell_args(Cell(row, column, first), val_sets)
-            a["finetune"] = {**a["finetune"], args.key: v}
-            a["out"] = str(out_dir / slug(row) / slug(column) / f"{args.key}={v}")
-            a["eval_name"] = f"t1sweep-{slug(row)}-{slug(column)}-s{first}-{slug(args.key)}-{slug(str(v))}"
-            jobs.append(a)
-            keys.append((spec, v))
-    with ProcessPoolExecutor(args.jobs) as ex:
-        results = list(ex.map(run_cell, jobs))
+    value_of = {f"{args.key}={v}": v for v in values}
+    variants = [(name, {args.key: v}) for name, v in value_of.items()]
+    done = [(spec, value_of[name], r) for spec, name, r in
+            rerun_cells(run, args.cells, variants, val_sets, out_dir, "t1sweep", args.jobs)]
     table: dict[str, dict[str, float]] = {}
-    for (spec, v), r in zip(keys, results):
+    for spec, v, r in done:
         table.setdefault(spec, {})[str(v)] = 100 * r["map50"]
         print(f"{spec}: {args.key}={v}: validation mAP@50 {100 * r['map50']:.2f}", flush=True)
     current = cfg.finetune.get(args.key)

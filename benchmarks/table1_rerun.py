@@ -1,0 +1,65 @@
+"""Shared by the Table I rerun benchmarks (``table1_finetune_noise.py``, ``table1_finetune_sweep.py``):
+open a finished run and fine-tune + score some of its first-seed cells again with other settings."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from lookaround_cli.bench.config import load_table1_config  # noqa: E402
+from lookaround_cli.bench.table1 import Cell, Table1Run, run_cell, slug  # noqa: E402
+
+
+def rerun_parser(doc: str) -> argparse.ArgumentParser:
+    """The arguments every rerun script takes: ``--config``, ``--run``, ``--cells``, ``--jobs``."""
+    ap = argparse.ArgumentParser(description=doc.split("\n")[0])
+    ap.add_argument("--config", type=Path, required=True, help="the table1 config the run was made with")
+    ap.add_argument("--run", type=Path, required=True, help="a finished table1 output folder")
+    ap.add_argument("--cells", nargs="+", required=True, help='"ROW/COLUMN" (first-seed data and labels)')
+    ap.add_argument("--jobs", type=int, default=2)
+    return ap
+
+
+def open_run(config: Path, run_dir: Path) -> Table1Run:
+    """The finished run in ``run_dir``; exits when it was made with another config."""
+    run = Table1Run(load_table1_config(config), run_dir)
+    if json.loads((run_dir / "config.json").read_text()).get("config") != run.config_doc()["config"]:
+        raise SystemExit(f"error: {run_dir} was not made with {config}")
+    return run
+
+
+def rerun_cells(run: Table1Run, cells: list[str], variants: list[tuple[str, dict[str, Any]]], test_sets: list[Path],
+                out_dir: Path, tag: str, jobs: int) -> list[tuple[str, str, dict[str, Any]]]:
+    """Fine-tune and score each first-seed cell once per variant (done ones are read back).
+
+    Args:
+        cells: ``"ROW/COLUMN"`` specs.
+        variants: ``(name, finetune overrides)``; ``name`` names the folder ``out_dir/ROW/COLUMN/NAME``.
+        tag: prefix of the test sets' prediction-cache names, one per (cell, variant), so that two
+            reruns scored at once never share one.
+
+    Returns:
+        ``(cell spec, variant name, run_cell result)`` in cell-major order.
+    """
+    first = run.cfg.seeds[0]
+    args, keys = [], []
+    for spec in cells:
+        row, column = spec.split("/")
+        for name, overrides in variants:
+            a = run.cell_args(Cell(row, column, first), test_sets)
+            a["finetune"] = {**a["finetune"], **overrides}
+            a["out"] = str(out_dir / slug(row) / slug(column) / name)
+            a["eval_name"] = f"{tag}-{slug(row)}-{slug(column)}-s{first}-{slug(name)}"
+            args.append(a)
+            keys.append((spec, name))
+    with ProcessPoolExecutor(jobs) as ex:
+        results = list(ex.map(run_cell, args))
+    return [(spec, name, r) for (spec, name), r in zip(keys, results)]
