@@ -50,6 +50,10 @@ VARIANTS: dict[str, dict] = {
     "merge, support 0.2": {"merge_codetected": True, "min_view_support": 0.2},
     "merge, support 0.15": {"merge_codetected": True, "min_view_support": 0.15},
     "merge, support 0.1": {"merge_codetected": True, "min_view_support": 0.1},
+    "merge, support 0.2, map score 0.4": {"merge_codetected": True, "min_view_support": 0.2, "map_score_threshold": 0.4},
+    "merge, support 0.2, map score 0.3": {"merge_codetected": True, "min_view_support": 0.2, "map_score_threshold": 0.3},
+    "merge, support 0.3, map score 0.3": {"merge_codetected": True, "min_view_support": 0.3, "map_score_threshold": 0.3},
+    "merge, support 0.2, map score 0.6": {"merge_codetected": True, "min_view_support": 0.2, "map_score_threshold": 0.6},
 }
 
 

@@ -37,25 +37,31 @@ def open_run(config: Path, run_dir: Path) -> Table1Run:
 
 
 def rerun_cells(run: Table1Run, cells: list[str], variants: list[tuple[str, dict[str, Any]]], test_sets: list[Path],
-                out_dir: Path, tag: str, jobs: int) -> list[tuple[str, str, dict[str, Any]]]:
-    """Fine-tune and score each first-seed cell once per variant (done ones are read back).
+                out_dir: Path, tag: str, jobs: int, seed: int | None = None,
+                labels: dict[tuple[str, str], dict[str, str]] | None = None) -> list[tuple[str, str, dict[str, Any]]]:
+    """Fine-tune and score each cell of one seed once per variant (done ones are read back).
 
     Args:
         cells: ``"ROW/COLUMN"`` specs.
         variants: ``(name, finetune overrides)``; ``name`` names the folder ``out_dir/ROW/COLUMN/NAME``.
         tag: prefix of the test sets' prediction-cache names, one per (cell, variant), so that two
             reruns scored at once never share one.
+        seed: the table seed whose frames and labels are used (default: the first).
+        labels: ``(cell spec, variant name) -> {dataset folder: label file}``: label files that
+            replace the cell's own for that variant (the others keep theirs).
 
     Returns:
         ``(cell spec, variant name, run_cell result)`` in cell-major order.
     """
-    first = run.cfg.seeds[0]
+    first = run.cfg.seeds[0] if seed is None else seed
     args, keys = [], []
     for spec in cells:
         row, column = spec.split("/")
         for name, overrides in variants:
             a = run.cell_args(Cell(row, column, first), test_sets)
             a["finetune"] = {**a["finetune"], **overrides}
+            swap = (labels or {}).get((spec, name), {})
+            a["sources"] = [[d, swap.get(d, lab)] for d, lab in a["sources"]]
             a["out"] = str(out_dir / slug(row) / slug(column) / name)
             a["eval_name"] = f"{tag}-{slug(row)}-{slug(column)}-s{first}-{slug(name)}"
             args.append(a)

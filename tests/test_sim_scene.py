@@ -197,3 +197,17 @@ def test_canonical_class_synonyms():
     assert canonical_class("tvmonitor") == "tv"
     assert canonical_class("diningtable_2") == "dining table"
     assert canonical_class("chair") is None
+
+
+def test_mild_family_is_the_source_scene_under_target_light_camera_and_noise():
+    src, mild, tgt = generate_apartment(7, "source"), generate_apartment(7, "mild"), generate_apartment(7, "target")
+    # same geometry, furniture and materials as the source scene of the seed ...
+    np.testing.assert_array_equal(mild.vertices, src.vertices)
+    np.testing.assert_array_equal(mild.tri_instance, src.tri_instance)
+    assert [m.to_dict() for m in mild.materials] == [m.to_dict() for m in src.materials]
+    assert {k: v.category for k, v in mild.instances.items()} == {k: v.category for k, v in src.instances.items()}
+    # ... seen under the target family's light, camera and sensor noise
+    assert mild.lighting == tgt.lighting and mild.lighting != src.lighting
+    assert mild.camera == tgt.camera and mild.camera != src.camera
+    assert mild.depth_noise == tgt.depth_noise and mild.color_noise == tgt.color_noise
+    assert mild.meta["style"] == "mild"

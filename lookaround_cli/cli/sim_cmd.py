@@ -48,7 +48,7 @@ def _summary_table(title: str, rows: dict) -> None:
 def scene_cmd(
     out: Path = typer.Option(..., "--out", "-o", help="Output scene folder."),
     seed: int = typer.Option(0, help="Random seed (same seed and style = same scene)."),
-    style: str = typer.Option("source", help="Style family: source, target, shifted (source colours, target shapes, light, camera and noise) or plain."),
+    style: str = typer.Option("source", help="Style family: source, target, shifted (source colours, target shapes, light, camera and noise), mild (source scenes, target light, camera and noise) or plain."),
     rooms: Optional[int] = typer.Option(None, min=1, max=8, help="Number of rooms (default: the style's range)."),
     overwrite: bool = typer.Option(False, help="Replace an existing folder."),
 ) -> None:

@@ -523,7 +523,7 @@ def generate_apartment(seed: int, style: str | Style = "source", config: Generat
 
     Args:
         seed: random seed; the same seed and style always give the same scene.
-        style: a style name (``source``, ``target``, ``shifted``, ``plain``) or a :class:`Style`.
+        style: a style name (``source``, ``target``, ``shifted``, ``mild``, ``plain``) or a :class:`Style`.
         config: generator options.
 
     Returns:

@@ -323,7 +323,18 @@ _SHIFTED = dataclasses.replace(
     templates=_TARGET.templates, size_range=_TARGET.size_range, lighting=_TARGET.lighting, camera=_TARGET.camera,
     depth_noise=_TARGET.depth_noise, color_noise=_TARGET.color_noise)
 
-STYLES: dict[str, Style] = {s.name: s for s in (_SOURCE, _TARGET, _SHIFTED, _PLAIN)}
+# A milder shift still: source-style scenes (colours, textures, furniture shapes) under target-style
+# light, camera and sensor noise. The compact detector keeps about three quarters of its source
+# mAP@50 here (21.2 against 28.4, the "source + target light, camera, noise" row of
+# benchmarks/results/domain_gap.md), nearer the paper's regime (its COCO Mask R-CNN keeps about two
+# thirds of its COCO mAP@50 in Gibson) than ``shifted``; the Table I ablation
+# benchmarks/table1_mild_gap.yaml runs in it.
+_MILD = dataclasses.replace(
+    _SOURCE, name="mild",
+    description="source-style scenes under target-style light, camera and sensor noise",
+    lighting=_TARGET.lighting, camera=_TARGET.camera, depth_noise=_TARGET.depth_noise, color_noise=_TARGET.color_noise)
+
+STYLES: dict[str, Style] = {s.name: s for s in (_SOURCE, _TARGET, _SHIFTED, _MILD, _PLAIN)}
 
 
 def get_style(name: str) -> Style:
