@@ -37,8 +37,7 @@ def variants() -> dict[str, S.Style]:
         "source": src,
         "shifted (Table I)": S.STYLES["shifted"],
         "target": tgt,
-        "source + target light, camera, noise": dataclasses.replace(src, lighting=tgt.lighting, camera=tgt.camera,
-                                                                     depth_noise=tgt.depth_noise, color_noise=tgt.color_noise),
+        "mild (source + target light, camera, noise)": S.STYLES["mild"],
         "source + target colours, textures": dataclasses.replace(src, palettes=tgt.palettes, textures=tgt.textures,
                                                                   color_jitter=tgt.color_jitter),
         "source + target shapes, sizes": dataclasses.replace(src, templates=tgt.templates, size_range=tgt.size_range),
@@ -50,6 +49,7 @@ def main() -> None:
     ap.add_argument("--views", type=int, default=40)
     ap.add_argument("--seeds", default="400,401")
     ap.add_argument("--weights", default=str(ROOT / "data_samples" / "detector" / "compact_source.pt"))
+    ap.add_argument("--tag", default="", help="results go to domain_gap_TAG.json/.md (default: domain_gap.json/.md)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     seeds = [int(s) for s in args.seeds.split(",")]
@@ -74,24 +74,34 @@ def main() -> None:
            "views_per_scene": args.views, "scene_seeds": seeds, "rows": rows}
     res = ROOT / "benchmarks" / "results"
     res.mkdir(parents=True, exist_ok=True)
-    (res / "domain_gap.json").write_text(json.dumps(out, indent=2) + "\n")
+    stem = f"domain_gap_{args.tag}" if args.tag else "domain_gap"
+    (res / f"{stem}.json").write_text(json.dumps(out, indent=2) + "\n")
     lines = ["# Domain gap of the off-the-shelf detector", "",
              f"`compact_source.pt` (trained on source-style scenes only), box mAP@50 (%) on {args.views} random views in each "
-             f"of two unseen scenes (seeds {', '.join(map(str, seeds))}) per family, 320x240. "
-             "`python benchmarks/bench_domain_gap.py`.", "",
+             f"of {len(seeds)} unseen scenes (seeds {', '.join(map(str, seeds))}) per family, 320x240. "
+             f"`python benchmarks/bench_domain_gap.py --views {args.views} --seeds {args.seeds}"
+             + (f" --tag {args.tag}" if args.tag else "") + "`.", "",
              "| family | mAP@50 | kept of source | per scene | mAP@[.5:.95] | GT boxes |", "|---|---:|---:|---|---:|---:|"]
     for r in rows:
         lines.append(f"| {r['family']} | {r['map50']:.2f} | {100 * r['map50'] / src:.0f} % | "
                      f"{' / '.join(f'{x:.1f}' for x in r['per_scene_map50'])} | {r['map']:.2f} | {r['gt_boxes']} |")
     by = {r["family"]: r["map50"] for r in rows}
-    lines += ["", f"On the full `target` family the detector keeps {100 * by['target'] / src:.0f} % of its source accuracy "
-              "(a few points of mAP@50), and its pseudo-labels are almost all wrong (class-aware precision about 1 % in "
-              "a quick Table I run): no label-free method can start from there. Colours and textures are the largest "
-              "single factor, then light, camera and noise; furniture shapes alone cost little. The `shifted` family "
-              f"(source colours and textures, everything else from `target`) keeps {100 * by['shifted (Table I)'] / src:.0f} %: "
-              "a detector that is often right and inconsistent across views, the regime of the paper's COCO detector in "
-              "Gibson scenes. Table I explores and tests in it. Scene-to-scene spread is large (see the per-scene column).", ""]
-    (res / "domain_gap.md").write_text("\n".join(lines))
+    kept = {k: f"{100 * v / src:.0f} %" for k, v in by.items()}
+    if args.tag:  # the reading below is of the default run; another run states its own numbers only
+        lines += ["", f"Kept of source: target {kept['target']}, shifted {kept['shifted (Table I)']}, mild "
+                  f"{kept['mild (source + target light, camera, noise)']}. See `domain_gap.md` for the reading of the "
+                  "default run.", ""]
+    else:
+        lines += ["", f"On the full `target` family the detector keeps {100 * by['target'] / src:.0f} % of its source accuracy "
+                  "(a few points of mAP@50), and its pseudo-labels are almost all wrong (class-aware precision about 1 % in "
+                  "a quick Table I run): no label-free method can start from there. Colours and textures are the largest "
+                  "single factor, then light, camera and noise; furniture shapes alone cost little. The `shifted` family "
+                  f"(source colours and textures, everything else from `target`) keeps {100 * by['shifted (Table I)'] / src:.0f} %: "
+                  "a detector that is often right and inconsistent across views, the regime of the paper's COCO detector in "
+                  "Gibson scenes. Table I explores and tests in it. The `mild` family (the source scene of the seed under target "
+                  f"light, camera and noise) keeps {100 * by['mild (source + target light, camera, noise)'] / src:.0f} %; the "
+                  "`table1_mild_gap` ablation runs in it. Scene-to-scene spread is large (see the per-scene column).", ""]
+    (res / f"{stem}.md").write_text("\n".join(lines))
     print("\n".join(lines))
 
 

@@ -11,7 +11,8 @@ set:
   instance), the false labels stay: recall 1, the false labels of the labels.
 
 Ignore regions (crowd annotations) are kept as they are. With the table's own cell (as labelled)
-and its ground-truth cell (precise *and* complete) this splits the gap between the label-free cell
+and its ground-truth cell (precise *and* complete; fine-tuned here for seeds the table has no
+ground-truth cell for) this splits the gap between the label-free cell
 and the ground-truth ceiling into the part the false labels cost and the part the missed objects
 cost.
 
@@ -122,6 +123,10 @@ def repair(labels: dict, gt: dict, variant: str) -> dict:
     return {**labels, "annotations": kept}
 
 
+def _table_cell(doc: dict, row: str, column: str, seed: int) -> dict | None:
+    return next((c for c in doc["cells"] if c["row"] == row and c["column"] == column and c["seed"] == seed), None)
+
+
 def main() -> None:
     ap = rerun_parser(__doc__)
     ap.add_argument("--seeds", nargs="+", type=int, default=[0], help="table seeds whose frames and labels are repaired")
@@ -151,15 +156,21 @@ def main() -> None:
                                     "recall": counts["tp"] / max(counts["gt"], 1)}
             report["cells"].setdefault(spec, {})[str(seed)] = {"label_quality": quality}
         variants = [(f"seed{seed}-{v}", {}) for v in VARIANTS]
-        for spec, name, r in rerun_cells(run, args.cells, variants, run.test_sets(), out_dir, "t1oracle", args.jobs,
-                                         seed=seed, labels=swaps):
+        done = rerun_cells(run, args.cells, variants, run.test_sets(), out_dir, "t1oracle", args.jobs,
+                           seed=seed, labels=swaps)
+        # the ceiling of each cell's frames: the table's ground-truth cell, or fine-tuned here when
+        # the table has none for this seed (it runs that column with the first seed only)
+        need = [spec for spec in args.cells if not _table_cell(doc, spec.split("/")[0], "ground-truth", seed)]
+        gt_runs = {spec.split("/")[0]: r for spec, _, r in rerun_cells(
+            run, [f"{spec.split('/')[0]}/ground-truth" for spec in need], [(f"seed{seed}", {})], run.test_sets(),
+            out_dir, "t1oracle", args.jobs, seed=seed)} if need else {}
+        for spec, name, r in done:
             variant = name.split("-", 1)[1]
             row, column = spec.split("/")
             e = report["cells"][spec][str(seed)]
-            base = next(c for c in doc["cells"] if c["row"] == row and c["column"] == column and c["seed"] == seed)
-            gtc = [c for c in doc["cells"] if c["row"] == row and c["column"] == "ground-truth" and c["seed"] == seed]
-            e["as labelled"] = 100 * base["map50"]
-            e["ground truth"] = 100 * gtc[0]["map50"] if gtc else None
+            gtc = _table_cell(doc, row, "ground-truth", seed) or gt_runs[row]
+            e["as labelled"] = 100 * _table_cell(doc, row, column, seed)["map50"]
+            e["ground truth"] = 100 * gtc["map50"]
             e[variant] = 100 * r["map50"]
             print(f"{spec} seed {seed}: {variant}: mAP@50 {100 * r['map50']:.2f}", flush=True)
     report["off_the_shelf"] = 100 * doc["off_the_shelf"]["map50"]
@@ -175,8 +186,7 @@ def main() -> None:
     for spec, seeds in report["cells"].items():
         for seed, e in seeds.items():
             q = e["label_quality"]
-            gtv = "-" if e.get("ground truth") is None else f"{e['ground truth']:.2f}"
-            lines.append(f"| {spec} | {seed} | {e['as labelled']:.2f} | {e['precise']:.2f} | {e['complete']:.2f} | {gtv} | "
+            lines.append(f"| {spec} | {seed} | {e['as labelled']:.2f} | {e['precise']:.2f} | {e['complete']:.2f} | {e['ground truth']:.2f} | "
                          f"{q['precise']['precision']:.2f} / {q['precise']['recall']:.2f} | "
                          f"{q['complete']['precision']:.2f} / {q['complete']['recall']:.2f} |")
     (out_dir / "label_oracle.md").write_text("\n".join(lines) + "\n")

@@ -326,8 +326,8 @@ _SHIFTED = dataclasses.replace(
 # A milder shift still: source-style scenes (colours, textures, furniture shapes) under target-style
 # light, camera and sensor noise. The compact detector keeps about three quarters of its source
 # mAP@50 here (21.2 against 28.4, the "source + target light, camera, noise" row of
-# benchmarks/results/domain_gap.md), nearer the paper's regime (its COCO Mask R-CNN keeps about two
-# thirds of its COCO mAP@50 in Gibson) than ``shifted``; the Table I ablation
+# benchmarks/results/domain_gap.md), nearer the paper's regime (its Mask R-CNN: 40.33 in Gibson against
+# a box AP50 of about 60 on COCO, roughly two thirds) than ``shifted``; the Table I ablation
 # benchmarks/table1_mild_gap.yaml runs in it.
 _MILD = dataclasses.replace(
     _SOURCE, name="mild",
