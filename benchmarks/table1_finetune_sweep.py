@@ -56,7 +56,9 @@ def main() -> None:
         table.setdefault(spec, {})[str(v)] = 100 * r["map50"]
         print(f"{spec}: {args.key}={v}: validation mAP@50 {100 * r['map50']:.2f}", flush=True)
     current = cfg.finetune.get(args.key)
-    mean = {str(v): statistics.mean(table[s][str(v)] for s in table) for v in values}
+    # the mean is of the label-free cells: a ground-truth cell, when swept too, is the ceiling beside them
+    free = [s for s in table if not s.endswith("/ground-truth")] or list(table)
+    mean = {str(v): statistics.mean(table[s][str(v)] for s in free) for v in values}
     lines = [f"# Table I fine-tuning sweep: `{args.key}` on validation scenes", "",
              f"First-seed frames and labels of `{args.run}`, fine-tuned with `{args.key}` set to each value (the table "
              f"uses {current}); box mAP@50 (%) on {cfg.test_views} views of each of {', '.join(args.val_scenes)} "
@@ -65,7 +67,7 @@ def main() -> None:
              "| cell | " + " | ".join(f"{args.key} = {v}" for v in values) + " |", "|---|" + "---:|" * len(values)]
     for spec, row in table.items():
         lines.append(f"| {spec} | " + " | ".join(f"{row[str(v)]:.2f}" for v in values) + " |")
-    lines.append("| mean | " + " | ".join(f"{mean[str(v)]:.2f}" for v in values) + " |")
+    lines.append(f"| mean{'' if free == list(table) else ' of the label-free cells'} | " + " | ".join(f"{mean[str(v)]:.2f}" for v in values) + " |")
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir.parent / f"{args.key}.json").write_text(json.dumps(
         {"run": str(args.run), "key": args.key, "values": values, "val_scenes": args.val_scenes,
