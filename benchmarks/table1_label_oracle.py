@@ -39,7 +39,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from table1_rerun import open_run, rerun_cells, rerun_parser  # noqa: E402  (puts the checkout on sys.path)
 
 from lookaround_cli.bench.table1 import slug  # noqa: E402
-from lookaround_cli.evaluation.label_quality import box_iou_xywh, label_quality  # noqa: E402
+from lookaround_cli.evaluation.label_quality import greedy_match, label_quality  # noqa: E402
 from lookaround_cli.io.atomic import write_json_atomic  # noqa: E402
 
 VARIANTS = ("precise", "complete")
@@ -48,10 +48,8 @@ GT_ID_OFFSET = 1_000_000
 
 
 def match_labels(labels: list[dict], gts: list[dict], iou: float = 0.5) -> tuple[set[int], set[int]]:
-    """Greedy class-aware matching of one frame's labels to its ground truth.
-
-    The same rule as :func:`lookaround_cli.evaluation.label_quality.label_quality`: labels by
-    descending score, each ground-truth object matched at most once, the free one of highest IoU.
+    """Class-aware matching of one frame's labels to its ground truth, by the rule of
+    :func:`lookaround_cli.evaluation.label_quality.label_quality` (each class on its own).
 
     Args:
         labels: the frame's label annotations (non-crowd), ``category_id`` in the ground truth's ids.
@@ -61,18 +59,16 @@ def match_labels(labels: list[dict], gts: list[dict], iou: float = 0.5) -> tuple
     Returns:
         ``(indices of matched labels, indices of matched ground truth)``.
     """
-    if not labels or not gts:
-        return set(), set()
-    m = box_iou_xywh(np.array([a["bbox"] for a in labels]), np.array([g["bbox"] for g in gts]))
-    same = np.array([a["category_id"] for a in labels])[:, None] == np.array([g["category_id"] for g in gts])[None]
-    m = np.where(same, m, 0.0)
-    used: set[int] = set()
     hit: set[int] = set()
-    for i in np.argsort(-np.array([a.get("score", 1.0) for a in labels]), kind="mergesort"):
-        cand = [j for j in np.flatnonzero(m[i] >= iou) if j not in used]
-        if cand:
-            used.add(max(cand, key=lambda j: m[i, j]))
-            hit.add(int(i))
+    used: set[int] = set()
+    for cid in {a["category_id"] for a in labels}:
+        li = [i for i, a in enumerate(labels) if a["category_id"] == cid]
+        gi = [j for j, g in enumerate(gts) if g["category_id"] == cid]
+        pairs = greedy_match(np.array([labels[i]["bbox"] for i in li], np.float64).reshape(-1, 4),
+                             np.array([labels[i].get("score", 1.0) for i in li], np.float64),
+                             np.array([gts[j]["bbox"] for j in gi], np.float64).reshape(-1, 4), iou)
+        hit.update(li[i] for i, _ in pairs)
+        used.update(gi[j] for _, j in pairs)
     return hit, used
 
 
@@ -90,6 +86,7 @@ def repair(labels: dict, gt: dict, variant: str) -> dict:
     gt_img = {im["file_name"]: int(im["id"]) for im in gt["images"]}
     lab_img = {int(im["id"]): im["file_name"] for im in labels["images"]}
     gt_cat = {c["name"]: int(c["id"]) for c in gt["categories"]}
+    gt_name = {int(c["id"]): c["name"] for c in gt["categories"]}
     lab_cat = {c["name"]: int(c["id"]) for c in labels["categories"]}
     to_gt_cat = {int(c["id"]): gt_cat.get(c["name"]) for c in labels["categories"]}
     gts: dict[int, list[dict]] = {}
@@ -113,7 +110,7 @@ def repair(labels: dict, gt: dict, variant: str) -> dict:
             continue
         kept.extend(anns)
         for j, o in enumerate(g):
-            name = next(c["name"] for c in gt["categories"] if int(c["id"]) == int(o["category_id"]))
+            name = gt_name[int(o["category_id"])]
             if j in used or name not in lab_cat:
                 continue
             kept.append({"id": next_id, "image_id": img_id, "category_id": lab_cat[name], "iscrowd": 0,

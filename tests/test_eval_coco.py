@@ -10,7 +10,7 @@ import pytest
 
 from lookaround_cli.classes import coco_categories
 from lookaround_cli.evaluation.coco_eval import evaluate_boxes
-from lookaround_cli.evaluation.label_quality import label_quality
+from lookaround_cli.evaluation.label_quality import greedy_match, label_quality
 from lookaround_cli.evaluation.report import write_report
 
 CLASSES = ("couch", "potted plant", "bed", "toilet", "tv", "dining table")
@@ -143,3 +143,16 @@ def test_edge_cases_are_reported(tmp_path):
         assert paths[k].read_bytes()[:4] == b"\x89PNG"
     with pytest.raises(Exception, match="not in the ground truth"):
         evaluate_boxes(gt, preds, classes=["lamp"])
+
+
+def test_greedy_match_gives_each_truth_to_the_best_scoring_label_once():
+    gt = np.array([[0, 0, 10, 10], [20, 0, 10, 10]], float)
+    labels = np.array([[1, 0, 10, 10],     # IoU 0.82 with gt 0
+                       [0, 0, 10, 10],     # IoU 1.0 with gt 0, but scored lower: gt 0 is taken, nothing else fits
+                       [21, 1, 10, 10],    # IoU 0.68 with gt 1
+                       [40, 0, 10, 10]], float)  # on nothing
+    pairs = greedy_match(labels, np.array([0.9, 0.5, 0.7, 0.99]), gt, 0.5)
+    assert sorted(pairs) == [(0, 0), (2, 1)]
+    assert greedy_match(labels, np.array([0.5, 0.9, 0.7, 0.99]), gt, 0.5) == [(1, 0), (2, 1)]
+    assert greedy_match(labels, np.ones(4), gt, 0.9) == [(1, 0)]
+    assert greedy_match(labels[:0], np.ones(0), gt, 0.5) == []

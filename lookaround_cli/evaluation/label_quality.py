@@ -72,18 +72,34 @@ class LabelQuality:
                 "per_class": {k: v.to_dict() for k, v in self.per_class.items()}, "notes": list(self.notes)}
 
 
-def _match(lab_boxes: np.ndarray, lab_scores: np.ndarray, gt_boxes: np.ndarray, thr: float) -> int:
+def greedy_match(lab_boxes: np.ndarray, lab_scores: np.ndarray, gt_boxes: np.ndarray, thr: float) -> list[tuple[int, int]]:
+    """The module's matching rule: labels by descending score, each to the free ground truth of highest IoU.
+
+    Args:
+        lab_boxes: (N, 4) xywh label boxes (px).
+        lab_scores: (N,) label scores (the order of matching).
+        gt_boxes: (M, 4) xywh ground-truth boxes (px).
+        thr: IoU a match needs.
+
+    Returns:
+        ``(label index, ground-truth index)`` pairs, each index at most once.
+    """
     if len(lab_boxes) == 0 or len(gt_boxes) == 0:
-        return 0
+        return []
     iou = box_iou_xywh(lab_boxes, gt_boxes)
     used = np.zeros(len(gt_boxes), bool)
-    tp = 0
-    for i in np.argsort(-lab_scores, kind="mergesort"):
+    pairs = []
+    for i in np.argsort(-np.asarray(lab_scores, np.float64), kind="mergesort"):
         cand = np.where(~used & (iou[i] >= thr))[0]
         if cand.size:
-            used[cand[np.argmax(iou[i, cand])]] = True
-            tp += 1
-    return tp
+            j = int(cand[np.argmax(iou[i, cand])])
+            used[j] = True
+            pairs.append((int(i), j))
+    return pairs
+
+
+def _match(lab_boxes: np.ndarray, lab_scores: np.ndarray, gt_boxes: np.ndarray, thr: float) -> int:
+    return len(greedy_match(lab_boxes, lab_scores, gt_boxes, thr))
 
 
 def label_quality(gt: Any, labels: Any, iou: float = 0.5) -> LabelQuality:
