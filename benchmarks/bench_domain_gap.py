@@ -85,21 +85,20 @@ def main() -> None:
     for r in rows:
         lines.append(f"| {r['family']} | {r['map50']:.2f} | {100 * r['map50'] / src:.0f} % | "
                      f"{' / '.join(f'{x:.1f}' for x in r['per_scene_map50'])} | {r['map']:.2f} | {r['gt_boxes']} |")
-    by = {r["family"]: r["map50"] for r in rows}
-    kept = {k: f"{100 * v / src:.0f} %" for k, v in by.items()}
+    kept = {r["family"]: f"{100 * r['map50'] / src:.0f} %" for r in rows}
     if args.tag:  # the reading below is of the default run; another run states its own numbers only
         lines += ["", f"Kept of source: target {kept['target']}, shifted {kept['shifted (Table I)']}, mild "
                   f"{kept['mild (source + target light, camera, noise)']}. See `domain_gap.md` for the reading of the "
                   "default run.", ""]
     else:
-        lines += ["", f"On the full `target` family the detector keeps {100 * by['target'] / src:.0f} % of its source accuracy "
+        lines += ["", f"On the full `target` family the detector keeps {kept['target']} of its source accuracy "
                   "(a few points of mAP@50), and its pseudo-labels are almost all wrong (class-aware precision about 1 % in "
                   "a quick Table I run): no label-free method can start from there. Colours and textures are the largest "
                   "single factor, then light, camera and noise; furniture shapes alone cost little. The `shifted` family "
-                  f"(source colours and textures, everything else from `target`) keeps {100 * by['shifted (Table I)'] / src:.0f} %: "
+                  f"(source colours and textures, everything else from `target`) keeps {kept['shifted (Table I)']}: "
                   "a detector that is often right and inconsistent across views, the regime of the paper's COCO detector in "
                   "Gibson scenes. Table I explores and tests in it. The `mild` family (the source scene of the seed under target "
-                  f"light, camera and noise) keeps {100 * by['mild (source + target light, camera, noise)'] / src:.0f} %; the "
+                  f"light, camera and noise) keeps {kept['mild (source + target light, camera, noise)']}; the "
                   "`table1_mild_gap` ablation runs in it. Scene-to-scene spread is large (see the per-scene column).", ""]
     (res / f"{stem}.md").write_text("\n".join(lines))
     print("\n".join(lines))

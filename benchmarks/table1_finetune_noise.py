@@ -22,7 +22,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from table1_rerun import open_run, rerun_cells, rerun_parser  # noqa: E402
+from table1_rerun import open_run, rerun_cells, rerun_parser, table_cell  # noqa: E402
 
 
 def main() -> None:
@@ -38,7 +38,7 @@ def main() -> None:
     seed_of = {name: v["seed"] for name, v in variants}
     for spec, name, r in done:
         row, column, s = *spec.split("/"), seed_of[name]
-        base = next(c for c in doc["cells"] if c["row"] == row and c["column"] == column and c["seed"] == first)
+        base = table_cell(doc, row, column, first)
         e = cells.setdefault(f"{row}/{column}", {"data_seed": first, "finetune_seeds": {str(first): base["map50"]}})
         e["finetune_seeds"][str(s)] = r["map50"]
         print(f"{row} / {column}: data seed {first}, fine-tuning seed {s}: mAP@50 {100 * r['map50']:.2f}", flush=True)

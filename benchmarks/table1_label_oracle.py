@@ -36,10 +36,10 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from table1_rerun import open_run, rerun_cells, rerun_parser  # noqa: E402  (puts the checkout on sys.path)
+from table1_rerun import open_run, rerun_cells, rerun_parser, table_cell  # noqa: E402  (puts the checkout on sys.path)
 
 from lookaround_cli.bench.table1 import slug  # noqa: E402
-from lookaround_cli.evaluation.label_quality import greedy_match, label_quality  # noqa: E402
+from lookaround_cli.evaluation.label_quality import PRCounts, greedy_match, label_quality  # noqa: E402
 from lookaround_cli.io.atomic import write_json_atomic  # noqa: E402
 
 VARIANTS = ("precise", "complete")
@@ -120,10 +120,6 @@ def repair(labels: dict, gt: dict, variant: str) -> dict:
     return {**labels, "annotations": kept}
 
 
-def _table_cell(doc: dict, row: str, column: str, seed: int) -> dict | None:
-    return next((c for c in doc["cells"] if c["row"] == row and c["column"] == column and c["seed"] == seed), None)
-
-
 def main() -> None:
     ap = rerun_parser(__doc__)
     ap.add_argument("--seeds", nargs="+", type=int, default=[0], help="table seeds whose frames and labels are repaired")
@@ -138,7 +134,7 @@ def main() -> None:
             row, column = spec.split("/")
             quality: dict[str, dict] = {}
             for variant in VARIANTS:
-                counts = {"tp": 0, "labels": 0, "gt": 0}
+                counts = PRCounts()
                 for scene in run.cfg.explore_scenes:
                     d = run.data_dir(row, seed, scene)
                     gt = json.loads((d / "annotations" / "ground_truth.json").read_text())
@@ -146,18 +142,16 @@ def main() -> None:
                     p = out_dir / slug(row) / slug(column) / f"seed{seed}-{variant}" / "labels" / f"{slug(scene)}.json"
                     write_json_atomic(p, fixed)
                     swaps.setdefault((spec, f"seed{seed}-{variant}"), {})[str(d)] = str(p)
-                    q = label_quality(gt, fixed).to_dict()["overall"]
-                    for k in counts:
-                        counts[k] += q[k]
-                quality[variant] = {**counts, "precision": counts["tp"] / max(counts["labels"], 1),
-                                    "recall": counts["tp"] / max(counts["gt"], 1)}
+                    q = label_quality(gt, fixed).overall
+                    counts.tp, counts.labels, counts.gt = counts.tp + q.tp, counts.labels + q.labels, counts.gt + q.gt
+                quality[variant] = counts.to_dict()
             report["cells"].setdefault(spec, {})[str(seed)] = {"label_quality": quality}
         variants = [(f"seed{seed}-{v}", {}) for v in VARIANTS]
         done = rerun_cells(run, args.cells, variants, run.test_sets(), out_dir, "t1oracle", args.jobs,
                            seed=seed, labels=swaps)
         # the ceiling of each cell's frames: the table's ground-truth cell, or fine-tuned here when
         # the table has none for this seed (it runs that column with the first seed only)
-        need = [spec for spec in args.cells if not _table_cell(doc, spec.split("/")[0], "ground-truth", seed)]
+        need = [spec for spec in args.cells if not table_cell(doc, spec.split("/")[0], "ground-truth", seed)]
         gt_runs = {spec.split("/")[0]: r for spec, _, r in rerun_cells(
             run, [f"{spec.split('/')[0]}/ground-truth" for spec in need], [(f"seed{seed}", {})], run.test_sets(),
             out_dir, "t1oracle", args.jobs, seed=seed)} if need else {}
@@ -165,8 +159,8 @@ def main() -> None:
             variant = name.split("-", 1)[1]
             row, column = spec.split("/")
             e = report["cells"][spec][str(seed)]
-            gtc = _table_cell(doc, row, "ground-truth", seed) or gt_runs[row]
-            e["as labelled"] = 100 * _table_cell(doc, row, column, seed)["map50"]
+            gtc = table_cell(doc, row, "ground-truth", seed) or gt_runs[row]
+            e["as labelled"] = 100 * table_cell(doc, row, column, seed)["map50"]
             e["ground truth"] = 100 * gtc["map50"]
             e[variant] = 100 * r["map50"]
             print(f"{spec} seed {seed}: {variant}: mAP@50 {100 * r['map50']:.2f}", flush=True)

@@ -28,6 +28,11 @@ def rerun_parser(doc: str) -> argparse.ArgumentParser:
     return ap
 
 
+def table_cell(doc: dict[str, Any], row: str, column: str, seed: int) -> dict[str, Any] | None:
+    """The cell ``row / column / seed`` of a ``table1.json`` document (None when the table has none)."""
+    return next((c for c in doc["cells"] if c["row"] == row and c["column"] == column and c["seed"] == seed), None)
+
+
 def open_run(config: Path, run_dir: Path) -> Table1Run:
     """The finished run in ``run_dir``; exits when it was made with another config."""
     run = Table1Run(load_table1_config(config), run_dir)
