@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -41,9 +42,20 @@ def test_short_ppo_run_saves_resumes_and_loads(tmp_path):
     assert rows[-1]["steps"] == 24
     with pytest.raises(OutputExistsError):
         train(scenes, run, _cfg(60))
-    # resume continues the step count and the log
-    r2 = train(scenes, run, _cfg(100), resume=True)
+    # resume continues the step count and the log, with the checkpoint's PPO settings and seed
+    # whatever the new command line says (PPO.load restores them; the record must match)
+    other = replace(_cfg(100), seed=7, ppo=replace(_cfg(100).ppo, learning_rate=1e-2, ent_coef=0.5))
+    r2 = train(scenes, run, other, resume=True)
     assert r2.steps >= 100 and len(read_log(run)) == r2.episodes > r.episodes
+    conf = json.loads((run / "config.json").read_text())
+    assert conf["ppo"]["learning_rate"] == 3e-4 and conf["ppo"]["ent_coef"] == 0.001 and conf["seed"] == 0
+    meta = load_policy(run / "policy.pt").meta["train"]
+    assert meta["ppo"]["learning_rate"] == 3e-4 and meta["seed"] == 0
+    from stable_baselines3 import PPO
+    assert PPO.load(run / "checkpoints" / "latest.zip", device="cpu").learning_rate == 3e-4
+    bad = replace(_cfg(120), explorer=replace(_cfg(120).explorer, goal_interval=5))
+    with pytest.raises(InputError, match="environment settings differ"):
+        train(scenes, run, bad, resume=True)
     assert json.loads((run / "checkpoints" / "progress.json").read_text())["frames"] == r2.steps
     with pytest.raises(InputError):
         train(scenes, run, _cfg(50), resume=True)  # already past 50 steps

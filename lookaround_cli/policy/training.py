@@ -64,6 +64,27 @@ def policy_kwargs_for(cfg: TrainConfig) -> dict[str, Any]:
     return {"log_std_init": float(cfg.ppo.log_std_init)}
 
 
+def _resumed_config(cfg: TrainConfig, old: dict[str, Any], path: Path) -> TrainConfig:
+    """The config a resumed run continues with: the new step budget and run options, the recorded rest.
+
+    The checkpoint holds the PPO hyper-parameters it was trained with (``PPO.load`` restores them),
+    and its environments were seeded and rendered as recorded, so PPO, seed and camera come from
+    the run's ``config.json``, not from the command line; only the environment must be given again.
+
+    Raises:
+        InputError: the environment settings differ from the recorded run.
+    """
+    from dataclasses import replace
+
+    from lookaround_cli.config_file import apply_to_dataclass
+
+    if "explorer" in old and old["explorer"] != to_jsonable(cfg.explorer):
+        raise InputError(f"--resume: the environment settings differ from {path}; use the same options")
+    ppo = apply_to_dataclass(cfg.ppo, old.get("ppo") or {}, f"{path} ppo")
+    sensor = apply_to_dataclass(cfg.sensor, old.get("sensor") or {}, f"{path} sensor")
+    return replace(cfg, ppo=ppo, sensor=sensor, seed=int(old.get("seed", cfg.seed)))
+
+
 def _progress_state(path: Path) -> dict[str, Any]:
     try:
         return json.loads(path.read_text())
@@ -176,12 +197,10 @@ def train(scenes: list[SceneRef], out: Path | str, config: TrainConfig | None = 
             raise OutputExistsError(f"{run}: output exists; choose another --out, pass --resume to continue or --overwrite")
         shutil.rmtree(run)
     run.mkdir(parents=True, exist_ok=True)
+    if resume and (run / "config.json").is_file():
+        cfg = _resumed_config(cfg, json.loads((run / "config.json").read_text()), run / "config.json")
     conf = {"format": "lookaround-explore-train", "command": command, "scenes": [s.key for s in scenes],
             **to_jsonable(cfg)}
-    if resume and (run / "config.json").is_file():
-        old = json.loads((run / "config.json").read_text())
-        if old.get("explorer") != conf["explorer"]:
-            raise InputError(f"--resume: the environment settings differ from {run / 'config.json'}; use the same options")
     write_json_atomic(run / "config.json", conf)
 
     torch.set_num_threads(max(int(cfg.threads), 1))
