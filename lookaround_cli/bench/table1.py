@@ -56,6 +56,13 @@ class Cell:
     seed: int
 
 
+def _adds_seeds(old: dict[str, Any], new: dict[str, Any]) -> bool:
+    """Whether config document ``new`` only appends seeds to ``old`` (so the run resumes and adds them)."""
+    a, b = dict(old.get("config") or {}), dict(new["config"])
+    sa, sb = list(a.pop("seeds", [])), list(b.pop("seeds", []))
+    return a == b and old.get("label") == new["label"] and len(sb) > len(sa) and sb[:len(sa)] == sa
+
+
 class Table1Run:
     """State and stages of one Table I run in ``out``.
 
@@ -117,7 +124,9 @@ class Table1Run:
             if not cfg_path.is_file():
                 raise InputError(f"{self.out}: exists and is not a table1 output folder; choose another --out")
             old = json.loads(cfg_path.read_text())
-            if old.get("config") != doc["config"] or old.get("label") != doc["label"]:
+            if _adds_seeds(old, doc):
+                self.log(f"adding seeds {list(self.cfg.seeds[len(old['config']['seeds']):])} to the run in {self.out}")
+            elif old.get("config") != doc["config"] or old.get("label") != doc["label"]:
                 if not overwrite:
                     raise InputError(f"{self.out}: holds a table1 run with another config; pass --overwrite to "
                                      "start again, or another --out")
