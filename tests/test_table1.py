@@ -121,6 +121,16 @@ def test_quick_path_produces_a_finite_table_and_resumes(tmp_path: Path, monkeypa
     # the ground truth of the explored frames came through ingest, and the labels were scored against it
     lab = saved["labels"]["Look Around"]["reconciliation"]
     assert lab["labels"] > 0 and 0 <= lab["precision"] <= 1
+    # the per-class counts add up to the pooled ones, and the markdown shows both per-class tables
+    pc = lab["per_class"]
+    assert sum(c["labels"] for c in pc.values()) == lab["labels"]
+    assert sum(c["tp"] for c in pc.values()) == round(lab["precision"] * lab["labels"])
+    assert sum(c["gt"] for c in pc.values()) == round(lab["precision"] * lab["labels"] / lab["recall"])
+    assert "## Per class" in md and "| Look Around / reconciliation |" in md
+    off_row = next(line for line in md.splitlines() if line.startswith("| off-the-shelf |"))
+    assert off_row.count("|") == len(saved["off_the_shelf"]["per_class"]) + 2
+    tv = saved["off_the_shelf"]["per_class"]["tv"]
+    assert f"{100 * tv:.1f}" in off_row
     # resume: nothing is recomputed
     cell = out / "cells" / "look-around" / "reconciliation" / "seed1" / "result.json"
     mtime = cell.stat().st_mtime_ns

@@ -36,15 +36,58 @@ def _fmt(st: dict[str, Any] | None) -> str:
     return f"{st['mean']:.2f}"
 
 
-def _label_pr(label_stats: dict, row: str, seed: int, column: str) -> tuple[float | None, float | None, int]:
-    """Pooled precision/recall (IoU 0.5, class-aware) of a row's pseudo-labels against the true labels."""
+def _label_counts(label_stats: dict, row: str, seed: int, column: str) -> dict[str, Any]:
+    """A row's pseudo-labels pooled over its explore scenes, scored against the true labels of the same
+    frames (IoU 0.5, class-aware): ``precision``, ``recall``, ``labels`` and, per class, ``tp`` /
+    ``labels`` / ``gt`` counts."""
     per_scene = label_stats.get(row, {}).get(seed, {}).get(column, {})
     tp = lab = gt = 0
+    per_class: dict[str, dict[str, int]] = {}
     for s in per_scene.values():
-        q = ((s.get("quality") or {}).get("labels") or {}).get("overall")
-        if q:
-            tp, lab, gt = tp + q["tp"], lab + q["labels"], gt + q["gt"]
-    return (tp / lab if lab else None), (tp / gt if gt else None), lab
+        q = (s.get("quality") or {}).get("labels") or {}
+        if q.get("overall"):
+            o = q["overall"]
+            tp, lab, gt = tp + o["tp"], lab + o["labels"], gt + o["gt"]
+        for name, c in (q.get("per_class") or {}).items():
+            acc = per_class.setdefault(name, {"tp": 0, "labels": 0, "gt": 0})
+            for k in acc:
+                acc[k] += int(c[k])
+    return {"precision": tp / lab if lab else None, "recall": tp / gt if gt else None, "labels": lab,
+            "per_class": per_class}
+
+
+def _ap(values: list[float | None]) -> str:
+    """Mean AP (%) of the given per-seed values; ``-`` when the class had no AP (absent from the test set)."""
+    xs = [v for v in values if v is not None and not math.isnan(v)]
+    return f"{100 * float(np.mean(xs)):.1f}" if xs else "-"
+
+
+def _per_class_lines(doc: dict[str, Any]) -> list[str]:
+    """``table1.md``'s per-class section: AP@50 of every cell, and what the labels hold of each class."""
+    cols, names = doc["config"]["columns"], list(doc["off_the_shelf"].get("per_class", {}))
+    if not names:
+        return []
+    head = " | ".join(names)
+    lines = ["## Per class", "",
+             "Box AP@50 (%) per class on the test set; cells with several seeds give the mean over them.", "",
+             f"| detector | {head} |", "|---|" + "---:|" * len(names),
+             "| off-the-shelf | " + " | ".join(_ap([doc["off_the_shelf"]["per_class"][n]]) for n in names) + " |"]
+    for row in doc["rows"]:
+        for col in cols:
+            rs = [r for r in doc["cells"] if r["row"] == row and r["column"] == col]
+            if rs:
+                lines.append(f"| {row} / {col} | " + " | ".join(_ap([r["per_class"].get(n) for r in rs]) for n in names) + " |")
+    lab_col = "reconciliation" if "reconciliation" in cols else next((c for c in cols if c != "ground-truth"), None)
+    if lab_col is not None:
+        lines += ["", f"Pseudo-labels of the {lab_col} column per class (first seed, pooled over the explore scenes): "
+                  "correct labels / labels / true objects in the frames (IoU 0.5, class-aware). A class the labels never "
+                  "hold can only be kept, not learnt, by label-free fine-tuning.", "",
+                  f"| exploration policy | {head} |", "|---|" + "---:|" * len(names)]
+        for row in doc["rows"]:
+            pc = (doc["labels"].get(row, {}).get(lab_col) or {}).get("per_class") or {}
+            lines.append(f"| {row} | " + " | ".join(
+                f"{pc[n]['tp']} / {pc[n]['labels']} / {pc[n]['gt']}" if n in pc else "-" for n in names) + " |")
+    return lines + [""]
 
 
 def markdown(doc: dict[str, Any]) -> str:
@@ -88,7 +131,8 @@ def markdown(doc: dict[str, Any]) -> str:
             pr.append("-" if not q or q["precision"] is None else f"{100 * q['precision']:.0f} / {100 * (q['recall'] or 0):.0f} ({q['labels']})")
         lines.append(f"| {row} | {e.get('frames', '-')} | {e.get('disagreement', float('nan')):.0f} | "
                      f"{e.get('explored_m2', float('nan')):.1f} | {e.get('path_m', float('nan')):.1f} | " + " | ".join(pr) + " |")
-    lines += ["", "## Per cell", "", "| row | column | seed | mAP@50 | mAP@[.5:.95] | train images/s | steps | report |",
+    lines += [""] + _per_class_lines(doc)
+    lines += ["## Per cell", "", "| row | column | seed | mAP@50 | mAP@[.5:.95] | train images/s | steps | report |",
               "|---|---|---:|---:|---:|---:|---:|---|"]
     for r in sorted(doc["cells"], key=lambda r: (doc["rows"].index(r["row"]), cols.index(r["column"]), r["seed"])):
         lines.append(f"| {r['row']} | {r['column']} | {r['seed']} | {100 * r['map50']:.2f} | {100 * r['map']:.2f} | "
@@ -216,8 +260,7 @@ def write_outputs(run: Any, off: dict, results: list[dict], explore_stats: dict,
         for c in cfg.columns:
             if c == "ground-truth":
                 continue
-            p, rc, n = _label_pr(label_stats, r, seed, c)
-            labels[r][c] = {"precision": p, "recall": rc, "labels": n}
+            labels[r][c] = _label_counts(label_stats, r, seed, c)
     doc: dict[str, Any] = {
         "format": "lookaround-table1", "version": __version__, "preset": preset, "config": config_to_dict(cfg),
         "off_the_shelf": off, "paper": PAPER, "rows": rows, "key_rows": key_rows, "table": table,
