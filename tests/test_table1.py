@@ -143,9 +143,15 @@ def test_quick_path_produces_a_finite_table_and_resumes(tmp_path: Path, monkeypa
     assert doc3["table"]["Look Around"]["reconciliation"]["n"] == 3
     assert doc3["table"]["Look Around"]["self-training"] == doc["table"]["Look Around"]["self-training"]
     assert json.loads((out / "config.json").read_text())["config"]["seeds"] == [0, 1, 2]
-    cfg = dataclasses.replace(cfg, seeds=(0, 1, 2))
-    with pytest.raises(InputError, match="another config"):  # dropping one is another config
-        run_table1(dataclasses.replace(cfg, seeds=(0, 1)), out, log=lambda m: None)
+    # so does appending a key column: its cells for the extra seeds, from the explored data
+    cfg = dataclasses.replace(cfg, seeds=(0, 1, 2), key_columns=("reconciliation", "self-training"))
+    doc4 = run_table1(cfg, "t1", log=lambda m: None)
+    assert cell.stat().st_mtime_ns == mtime
+    assert doc4["table"]["Look Around"]["self-training"]["n"] == 3
+    assert doc4["table"]["Look Around"]["reconciliation"] == doc3["table"]["Look Around"]["reconciliation"]
+    for bad in ({"seeds": (0, 1)}, {"key_columns": ("self-training", "reconciliation")}):  # dropping or reordering
+        with pytest.raises(InputError, match="another config"):
+            run_table1(dataclasses.replace(cfg, **bad), out, log=lambda m: None)
     # another config in the same folder needs --overwrite
     with pytest.raises(InputError, match="another config"):
         run_table1(dataclasses.replace(cfg, test_views=5), out, log=lambda m: None)

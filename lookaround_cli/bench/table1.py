@@ -56,11 +56,21 @@ class Cell:
     seed: int
 
 
-def _adds_seeds(old: dict[str, Any], new: dict[str, Any]) -> bool:
-    """Whether config document ``new`` only appends seeds to ``old`` (so the run resumes and adds them)."""
+#: config keys a resumed run may extend at the end (new seeds, key rows or key columns only add cells)
+EXTENDABLE = ("seeds", "key_rows", "key_columns")
+
+
+def _adds_cells(old: dict[str, Any], new: dict[str, Any]) -> bool:
+    """Whether config document ``new`` only appends seeds, key rows or key columns to ``old`` (so the
+    run resumes and adds their cells; the first key column, which picks the best baseline, stays)."""
     a, b = dict(old.get("config") or {}), dict(new["config"])
-    sa, sb = list(a.pop("seeds", [])), list(b.pop("seeds", []))
-    return a == b and old.get("label") == new["label"] and len(sb) > len(sa) and sb[:len(sa)] == sa
+    grew = False
+    for key in EXTENDABLE:
+        xa, xb = list(a.pop(key, [])), list(b.pop(key, []))
+        if xb[:len(xa)] != xa:
+            return False
+        grew = grew or len(xb) > len(xa)
+    return grew and a == b and old.get("label") == new["label"]
 
 
 class Table1Run:
@@ -124,8 +134,10 @@ class Table1Run:
             if not cfg_path.is_file():
                 raise InputError(f"{self.out}: exists and is not a table1 output folder; choose another --out")
             old = json.loads(cfg_path.read_text())
-            if _adds_seeds(old, doc):
-                self.log(f"adding seeds {list(self.cfg.seeds[len(old['config']['seeds']):])} to the run in {self.out}")
+            if _adds_cells(old, doc):
+                added = {k: doc["config"][k][len(old["config"].get(k, [])):] for k in EXTENDABLE}
+                self.log("adding " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in added.items() if v)
+                         + f" to the run in {self.out}")
             elif old.get("config") != doc["config"] or old.get("label") != doc["label"]:
                 if not overwrite:
                     raise InputError(f"{self.out}: holds a table1 run with another config; pass --overwrite to "
