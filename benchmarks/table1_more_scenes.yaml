@@ -1,6 +1,7 @@
 # Table I with the same 402 frames per row spread over six explore scenes instead of two
-# (6 x 67 frames), every row with 5 seeds of the Reconciliation cell: does a wider sample of
-# scenes per row shrink the spread between seeds that decides the main table? Committed in
+# (6 x 67 frames), every row with 5 seeds of the SEAL, Reconciliation and ground-truth cells: does
+# a wider sample of scenes per row shrink the spread between seeds that decides the main table?
+# (Run in steps: the key columns and seeds were appended, which resumes the run.) Committed in
 # benchmarks/results/table1_more_scenes/ (`lookaround bench table1 --config
 # benchmarks/table1_more_scenes.yaml`); otherwise the same recipe as benchmarks/table1.yaml.
 # Keys are Table1Config fields (lookaround_cli/bench/config.py); anything left out keeps its default.
@@ -20,7 +21,7 @@ rows:
   - {name: Look Around, policy: lookaround, stochastic: true}
 columns: [self-training, seal, reconciliation, ground-truth]
 seeds: [0, 1, 2, 3, 4]
-key_rows: [Look Around, random goals, frontier]   # every row gets 5 seeds of the key column
+key_rows: [Look Around, random goals, frontier]   # every row gets 5 seeds of the key columns
 key_columns: [reconciliation, ground-truth, seal]   # ground truth: is the ceiling seed-stable? SEAL: the same labels without soft targets and triplet loss
 explore_detector: detector
 finetune:
