@@ -47,7 +47,7 @@ def test_the_wheel_carries_the_bundled_files(wheel: Path) -> None:
         names = set(z.namelist())
         data = "lookaround-0.1.0.data/data/share/lookaround/"
         for rel in ("policies/lookaround/policy.pt", "data_samples/detector/compact_source.pt",
-                    "data_samples/scenes/shifted-seed3/scene.json", "data_samples/scenes/shifted-seed3/mesh.ply"):
+                    "data_samples/detector/compact_source_long.pt", "data_samples/scenes/shifted-seed3/scene.json", "data_samples/scenes/shifted-seed3/mesh.ply"):
             assert data + rel in names, rel
             assert hashlib.sha256(z.read(data + rel)).hexdigest() == _sha(REPO / rel)
         meta = z.read("lookaround-0.1.0.dist-info/METADATA").decode()

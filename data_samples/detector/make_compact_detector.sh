@@ -3,7 +3,7 @@
 # source-style simulator scenes, then score it on held-out source-style and target-style scenes.
 # CPU only, one torch thread (on a busy shared machine OpenMP threads spin-wait and run 4x slower);
 # about 40 minutes of training on a busy 2-core machine.
-# Usage: bash data_samples/detector/make_compact_detector.sh [WORK_DIR]
+# Usage: bash data_samples/detector/make_compact_detector.sh [WORK_DIR]   (DATA_ONLY=1: stop after the data)
 set -euo pipefail
 PY=${PY:-.venv/bin/python}
 W=${1:-/tmp/lookaround-compact-detector}
@@ -27,6 +27,7 @@ views source 60 100 test-source-60
 views source 61 100 test-source-61
 views target 100 100 test-target-100
 views target 101 100 test-target-101
+[ -n "${DATA_ONLY:-}" ] && exit 0   # make_compact_long.sh: only the data
 
 TRAIN=""
 for s in 1 2 3 4 5 6 7 8 9 10; do TRAIN="$TRAIN $W/data/train-source-$s"; done
