@@ -149,7 +149,16 @@ def test_quick_path_produces_a_finite_table_and_resumes(tmp_path: Path, monkeypa
     assert cell.stat().st_mtime_ns == mtime
     assert doc4["table"]["Look Around"]["self-training"]["n"] == 3
     assert doc4["table"]["Look Around"]["reconciliation"] == doc3["table"]["Look Around"]["reconciliation"]
-    for bad in ({"seeds": (0, 1)}, {"key_columns": ("self-training", "reconciliation")}):  # dropping or reordering
+    # and so does adding a perception column anywhere in the list (its cells, from the explored frames)
+    assert cfg.columns == ("self-training", "reconciliation")
+    cfg = dataclasses.replace(cfg, columns=("self-training", "seal", "reconciliation"))
+    doc5 = run_table1(cfg, "t1", log=lambda m: None)
+    assert cell.stat().st_mtime_ns == mtime
+    assert doc5["table"]["Look Around"]["seal"]["n"] == 1 and math.isfinite(doc5["table"]["random goals"]["seal"]["mean"])
+    assert doc5["table"]["Look Around"]["self-training"] == doc4["table"]["Look Around"]["self-training"]
+    assert "| exploration policy | self training | seal | reconciliation |" in (out / "table1.md").read_text()
+    for bad in ({"seeds": (0, 1)}, {"key_columns": ("self-training", "reconciliation")},  # dropping or reordering
+                {"columns": ("self-training", "reconciliation")}, {"columns": ("seal", "self-training", "reconciliation")}):
         with pytest.raises(InputError, match="another config"):
             run_table1(dataclasses.replace(cfg, **bad), out, log=lambda m: None)
     # another config in the same folder needs --overwrite

@@ -60,17 +60,33 @@ class Cell:
 EXTENDABLE = ("seeds", "key_rows", "key_columns")
 
 
-def _adds_cells(old: dict[str, Any], new: dict[str, Any]) -> bool:
-    """Whether config document ``new`` only appends seeds, key rows or key columns to ``old`` (so the
-    run resumes and adds their cells; the first key column, which picks the best baseline, stays)."""
+def _added(old: dict[str, Any], new: dict[str, Any]) -> dict[str, list[Any]] | None:
+    """What config document ``new`` adds to ``old``, or None where it changes anything else.
+
+    A resumed run may append seeds, key rows or key columns (the first key column, which picks the
+    best baseline, stays) and may add perception columns anywhere in ``columns`` (their order is
+    only the table's); the label configs of the columns ``old`` had must be unchanged. Each of these
+    only adds cells, from the explored data already there.
+
+    Returns:
+        ``{key: added values}`` for ``EXTENDABLE`` and ``columns`` (all empty when nothing was added),
+        or None.
+    """
     a, b = dict(old.get("config") or {}), dict(new["config"])
-    grew = False
+    added: dict[str, list[Any]] = {}
     for key in EXTENDABLE:
         xa, xb = list(a.pop(key, [])), list(b.pop(key, []))
         if xb[:len(xa)] != xa:
-            return False
-        grew = grew or len(xb) > len(xa)
-    return grew and a == b and old.get("label") == new["label"]
+            return None
+        added[key] = xb[len(xa):]
+    ca, cb = list(a.pop("columns", [])), list(b.pop("columns", []))
+    if not set(ca) <= set(cb) or [c for c in cb if c in ca] != ca:
+        return None
+    added["columns"] = [c for c in cb if c not in ca]
+    la, lb = dict(old.get("label") or {}), dict(new["label"])
+    if a != b or any(lb.get(c) != v for c, v in la.items()) or set(lb) - set(la) - set(added["columns"]):
+        return None
+    return added
 
 
 class Table1Run:
@@ -134,8 +150,8 @@ class Table1Run:
             if not cfg_path.is_file():
                 raise InputError(f"{self.out}: exists and is not a table1 output folder; choose another --out")
             old = json.loads(cfg_path.read_text())
-            if _adds_cells(old, doc):
-                added = {k: doc["config"][k][len(old["config"].get(k, [])):] for k in EXTENDABLE}
+            added = _added(old, doc)
+            if added is not None and any(added.values()):
                 self.log("adding " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in added.items() if v)
                          + f" to the run in {self.out}")
             elif old.get("config") != doc["config"] or old.get("label") != doc["label"]:
