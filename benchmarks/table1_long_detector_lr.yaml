@@ -1,9 +1,11 @@
 # benchmarks/table1_long_detector.yaml with the fine-tuning learning rate chosen on validation
 # scenes for the stronger detector (benchmarks/results/table1_long_detector/finetune_sweep/lr.md:
-# 1e-5 against the table's 1e-4). The same explored frames and labels (hard-linked from
-# benchmarks/results/table1_long_detector), Reconciliation, seed 0. Committed in
+# 1e-5 against the table's 1e-4). The same explored frames (hard-linked from
+# benchmarks/results/table1_long_detector: every row's seeds 0-2, with their detections and
+# labels), every column, 3 seeds of Reconciliation and self-training for every row. Committed in
 # benchmarks/results/table1_long_detector_lr/ (`lookaround bench table1 --config
-# benchmarks/table1_long_detector_lr.yaml --out benchmarks/results/table1_long_detector_lr`).
+# benchmarks/table1_long_detector_lr.yaml --out benchmarks/results/table1_long_detector_lr`; the run
+# first had Reconciliation seed 0 only and was resumed as columns, seeds and key columns were added).
 detector: data_samples/detector/compact_source_long.pt
 # shifted:300-301 are the main table's explore scenes; 304-307 are new (302-303 and 110-111 are
 # the validation scenes, 100-102 the test scenes)
@@ -18,8 +20,8 @@ rows:
   - {name: frontier, policy: frontier, baseline: true}
   # the bundled policy; its mean goal collapses towards the robot (policies/lookaround/README.md), so goals are sampled
   - {name: Look Around, policy: lookaround, stochastic: true}
-columns: [reconciliation]
-seeds: [0]
+columns: [self-training, seal, reconciliation, ground-truth]
+seeds: [0, 1, 2]
 key_rows: [Look Around, random goals, frontier]   # every row gets 3 seeds of the key columns
 key_columns: [reconciliation]
 explore_detector: detector
@@ -34,7 +36,7 @@ finetune:
   threads: 1
   skip_unlabelled: true
   distill_weight: 1.0
-jobs: 1   # run beside the six-scene long-detector run, which had the other core
+jobs: 2
 label:
   merge_codetected: true
   min_view_support: 0.2

@@ -131,10 +131,13 @@ def test_quick_path_produces_a_finite_table_and_resumes(tmp_path: Path, monkeypa
     assert off_row.count("|") == len(saved["off_the_shelf"]["per_class"]) + 2
     tv = saved["off_the_shelf"]["per_class"]["tv"]
     assert f"{100 * tv:.1f}" in off_row
-    # resume: nothing is recomputed
+    # resume: nothing is recomputed (also with another number of parallel jobs, which only changes the pace)
     cell = out / "cells" / "look-around" / "reconciliation" / "seed1" / "result.json"
     mtime = cell.stat().st_mtime_ns
-    doc2 = run_table1(cfg, "t1", log=lambda m: None)
+    (out / "timings.json").write_text(json.dumps({"note": "reuses another run's frames"}))  # as written by hand
+    doc2 = run_table1(dataclasses.replace(cfg, jobs=2), "t1", log=lambda m: None)
+    timings = json.loads((out / "timings.json").read_text())
+    assert timings["invocations"] == 1 and timings["wall_s"] >= 0 and timings["note"] == "reuses another run's frames"
     assert cell.stat().st_mtime_ns == mtime
     assert doc2["table"] == doc["table"]
     # appending a seed resumes the run and adds only that seed's cells

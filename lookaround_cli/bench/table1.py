@@ -58,6 +58,13 @@ class Cell:
 
 #: config keys a resumed run may extend at the end (new seeds, key rows or key columns only add cells)
 EXTENDABLE = ("seeds", "key_rows", "key_columns")
+#: config keys that change how a run is executed, not what it computes (a resumed run may change them)
+EXECUTION = ("jobs",)
+
+
+def _identity(doc: dict[str, Any]) -> dict[str, Any]:
+    """A config document without its :data:`EXECUTION` keys."""
+    return {**doc, "config": {k: v for k, v in (doc.get("config") or {}).items() if k not in EXECUTION}}
 
 
 def _added(old: dict[str, Any], new: dict[str, Any]) -> dict[str, list[Any]] | None:
@@ -66,13 +73,13 @@ def _added(old: dict[str, Any], new: dict[str, Any]) -> dict[str, list[Any]] | N
     A resumed run may append seeds, key rows or key columns (the first key column, which picks the
     best baseline, stays) and may add perception columns anywhere in ``columns`` (their order is
     only the table's); the label configs of the columns ``old`` had must be unchanged. Each of these
-    only adds cells, from the explored data already there.
+    only adds cells, from the explored data already there. :data:`EXECUTION` keys are not compared.
 
     Returns:
         ``{key: added values}`` for ``EXTENDABLE`` and ``columns`` (all empty when nothing was added),
         or None.
     """
-    a, b = dict(old.get("config") or {}), dict(new["config"])
+    a, b = dict(_identity(old)["config"]), dict(_identity(new)["config"])
     added: dict[str, list[Any]] = {}
     for key in EXTENDABLE:
         xa, xb = list(a.pop(key, [])), list(b.pop(key, []))
@@ -154,7 +161,7 @@ class Table1Run:
             if added is not None and any(added.values()):
                 self.log("adding " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in added.items() if v)
                          + f" to the run in {self.out}")
-            elif old.get("config") != doc["config"] or old.get("label") != doc["label"]:
+            elif _identity(old).get("config") != _identity(doc)["config"] or old.get("label") != doc["label"]:
                 if not overwrite:
                     raise InputError(f"{self.out}: holds a table1 run with another config; pass --overwrite to "
                                      "start again, or another --out")
@@ -448,11 +455,13 @@ def run_table1(cfg: Table1Config, out: Path | str, overwrite: bool = False, log:
         results += run_cells(run, extra, test_sets, done)
     # wall and stage times add up over the invocations that built this folder (a resumed run counts them all)
     tpath = run.out / "timings.json"
-    acc = json.loads(tpath.read_text()) if tpath.is_file() else {"wall_s": 0.0, "stages": {}, "invocations": 0}
-    acc["wall_s"] = round(acc["wall_s"] + time.time() - t_start, 1)
+    acc = json.loads(tpath.read_text()) if tpath.is_file() else {}
+    # (a hand-written file, for a folder that reuses another run's data, may hold only a note)
+    acc["wall_s"] = round(float(acc.get("wall_s", 0.0)) + time.time() - t_start, 1)
     acc["invocations"] = int(acc.get("invocations", 0)) + 1
+    stages = acc.setdefault("stages", {})
     for k, v in run.timings.items():
-        acc["stages"][k] = round(acc["stages"].get(k, 0.0) + v, 1)
+        stages[k] = round(stages.get(k, 0.0) + v, 1)
     write_json_atomic(tpath, acc)
     run.timings = acc["stages"]
     doc = write_outputs(run, off, results, explore_stats, label_stats, key_rows, preset, acc["wall_s"], command,
