@@ -2,7 +2,7 @@
 # scenes for the stronger detector (benchmarks/results/table1_long_detector/finetune_sweep/lr.md:
 # 1e-5 against the table's 1e-4). The same explored frames (hard-linked from
 # benchmarks/results/table1_long_detector: every row's seeds 0-2, with their detections and
-# labels), every column, 3 seeds of Reconciliation, SEAL and self-training for every row. Committed in
+# labels), every column, 3 seeds of every column for every row. Committed in
 # benchmarks/results/table1_long_detector_lr/ (`lookaround bench table1 --config
 # benchmarks/table1_long_detector_lr.yaml --out benchmarks/results/table1_long_detector_lr`; the run
 # first had Reconciliation seed 0 only and was resumed as columns, seeds and key columns were added).
@@ -23,7 +23,7 @@ rows:
 columns: [self-training, seal, reconciliation, ground-truth]
 seeds: [0, 1, 2]
 key_rows: [Look Around, random goals, frontier]   # every row gets 3 seeds of the key columns
-key_columns: [reconciliation, seal, self-training]
+key_columns: [reconciliation, seal, self-training, ground-truth]
 explore_detector: detector
 finetune:
   optimizer: adamw
