@@ -30,7 +30,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from table1_rerun import open_run, rerun_cells, rerun_parser  # noqa: E402  (puts the checkout on sys.path)
 
-from lookaround_cli.bench.table1 import Table1Run  # noqa: E402
+from lookaround_cli.bench.table1 import Table1Run, evaluate_on  # noqa: E402
+
+
+def off_the_shelf_val(run: Table1Run, val_sets: list[Path], out: Path) -> float:
+    """mAP@50 (%) of the run's off-the-shelf detector on the validation sets (read back from
+    ``out/metrics.json`` once computed), the reference the swept cells are to beat."""
+    metrics = out / "metrics.json"
+    if not metrics.is_file():
+        evaluate_on(run.cfg.detector, val_sets, "t1sweep_offtheshelf", out, run.cfg.finetune.get("threads"))
+    return 100 * json.loads(metrics.read_text())["boxes"]["map50"]
 
 
 def main() -> None:
@@ -68,10 +77,14 @@ def main() -> None:
     for spec, row in table.items():
         lines.append(f"| {spec} | " + " | ".join(f"{row[str(v)]:.2f}" for v in values) + " |")
     lines.append(f"| mean{'' if free == list(table) else ' of the label-free cells'} | " + " | ".join(f"{mean[str(v)]:.2f}" for v in values) + " |")
+    off = off_the_shelf_val(run, val_sets, args.run / "finetune_sweep" / "offtheshelf_val")
+    lines += ["", f"Off the shelf (`{cfg.detector}`) on the same {len(val_sets) * cfg.test_views} views: {off:.2f} "
+              "(`offtheshelf_val/report.md`)."]
     out_dir.mkdir(parents=True, exist_ok=True)
     (out_dir.parent / f"{args.key}.json").write_text(json.dumps(
         {"run": str(args.run), "key": args.key, "values": values, "val_scenes": args.val_scenes,
-         "test_views": cfg.test_views, "table_value": current, "map50": table, "mean": mean}, indent=1) + "\n")
+         "test_views": cfg.test_views, "table_value": current, "map50": table, "mean": mean,
+         "off_the_shelf_map50": off}, indent=1) + "\n")
     (out_dir.parent / f"{args.key}.md").write_text("\n".join(lines) + "\n")
 
 
