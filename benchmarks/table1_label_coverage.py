@@ -10,7 +10,16 @@ map labels of one column (``reconciliation`` by default):
 - every true object box in a trained frame is either *labelled* (a label of any class overlaps it
   with box IoU >= 0.5), *ignored* (it lies inside an ignore region: intersection over its own
   area >= the fine-tuning's ``ignore_iof``), or trained as *background*; true boxes in skipped
-  frames are not trained on at all.
+  frames are not trained on at all;
+- what the labels teach against what the detector already does in that frame (its cached
+  detections, score >= the label step's ``map_score_threshold``, best box IoU >= 0.5): a labelled
+  true box is a *correction* when the label's class is right and the detector's is wrong or
+  missing, a *corruption* when the label's class is wrong and the detector's is right; labels
+  that overlap no true box (IoU < 0.5) are *false labels* (they train a false positive);
+- what goes with a cell's mAP@50 across the row-seeds: Spearman's rank correlation of the cell's
+  mAP@50 with each of these figures, the label precision and what the exploration collected
+  (disagreement and explored area, from each log's ``explore/summary.json``), with every row's
+  means.
 
 Run (after the table)::
 
@@ -36,10 +45,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from table1_rerun import open_run  # noqa: E402  (puts the checkout on sys.path)
 
 from lookaround_cli.bench.table1 import Table1Run  # noqa: E402
+from lookaround_cli.detection.cache import DetectionCache  # noqa: E402
+from lookaround_cli.io.dataset import Dataset  # noqa: E402
+from lookaround_cli.labeling.config import LabelConfig  # noqa: E402
 from lookaround_cli.evaluation.label_quality import box_iou_xywh  # noqa: E402
 from lookaround_cli.io.atomic import write_bytes_atomic, write_json_atomic  # noqa: E402
 
 FATES = ("labelled", "ignored", "background")
+TEACH = ("label_correct", "corrections", "corruptions", "false_labels")
 
 
 def inside(boxes: np.ndarray, regions: np.ndarray, iof: float) -> np.ndarray:
@@ -56,13 +69,36 @@ def inside(boxes: np.ndarray, regions: np.ndarray, iof: float) -> np.ndarray:
     return inside_ignore(xyxy(boxes), xyxy(regions), iof).numpy()
 
 
-def coverage(data_dir: Path, column: str, iof: float) -> dict[str, Any]:
+def detector_views(data_dir: Path, cache: str, threshold: float) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """``rgb file name -> (xywh boxes (N, 4) px, classes (N,))`` of the cached detections scoring >= ``threshold``."""
+    ds = Dataset(data_dir)
+    names = [r.rgb for r in ds.records]
+    out = {}
+    for i, det in enumerate(DetectionCache.open(ds, cache)):
+        keep = det.scores >= threshold
+        b = np.asarray(det.boxes, float).reshape(-1, 4)[keep]
+        out[names[i]] = (np.concatenate([b[:, :2], b[:, 2:] - b[:, :2]], axis=1), det.labels[keep])
+    return out
+
+
+def _class_of_best(gb: np.ndarray, boxes: np.ndarray, classes: np.ndarray) -> np.ndarray:
+    """(G,) the class of each true box's best-overlapping box when its IoU >= 0.5, else -1."""
+    if len(boxes) == 0:
+        return np.full(len(gb), -1)
+    iou = box_iou_xywh(gb, boxes)
+    best = iou.argmax(axis=1)
+    return np.where(iou.max(axis=1) >= 0.5, np.asarray(classes)[best], -1)
+
+
+def coverage(data_dir: Path, column: str, iof: float, cache: str, threshold: float) -> dict[str, Any]:
     """The counts of one explored dataset (see the module docstring)."""
+    det = detector_views(data_dir, cache, threshold)
     gt = json.loads((data_dir / "annotations" / "ground_truth.json").read_text())
     lab = json.loads((data_dir / "labels" / f"{column}.json").read_text())
     # label files number their images themselves: match them to the ground truth by file name
     gid = {im["file_name"]: im["id"] for im in gt["images"]}
     to_gt = {im["id"]: gid[im["file_name"]] for im in lab["images"]}
+    gname = {im["id"]: im["file_name"] for im in gt["images"]}
     boxes: dict[int, list] = {}
     for a in gt["annotations"]:
         if not a.get("iscrowd"):
@@ -83,21 +119,49 @@ def coverage(data_dir: Path, column: str, iof: float) -> dict[str, Any]:
         c["labelled"] += int(lab_hit.sum())
         c["ignored"] += int(ign.sum())
         c["background"] += int((~lab_hit & ~ign).sum())
+        gcls = np.array([a["category_id"] for a in objs])
+        lab_cls = _class_of_best(gb, np.array([a["bbox"] for a in labels[img]], float),
+                                 np.array([a["category_id"] for a in labels[img]]))
+        det_cls = _class_of_best(gb, *det[gname[img]])
+        right, det_right = lab_hit & (lab_cls == gcls), det_cls == gcls
+        c["label_correct"] += int(right.sum())
+        c["corrections"] += int((right & ~det_right).sum())
+        c["corruptions"] += int((lab_hit & ~right & det_right).sum())
+        lb = np.array([a["bbox"] for a in labels[img]], float)
+        c["false_labels"] += int((box_iou_xywh(lb, gb).max(axis=1) < 0.5).sum())
+    for img, ls in labels.items():
+        if img not in boxes:
+            c["false_labels"] += len(ls)
     return {"frames": len(gt["images"]), "frames_trained": sum(1 for v in labels.values() if v),
             "labels": sum(len(v) for v in labels.values()), "label_instances": len(instances),
             "objects": len({a.get("instance_id") for a in gt["annotations"] if not a.get("iscrowd")}),
-            **{k: int(c[k]) for k in (*FATES, "skipped")}}
+            **{k: int(c[k]) for k in (*FATES, "skipped", *TEACH)}}
 
 
-def row_seed(run: Table1Run, row: str, seed: int, column: str, iof: float) -> dict[str, Any] | None:
+def row_seed(run: Table1Run, row: str, seed: int, column: str, iof: float, cache: str,
+             threshold: float) -> dict[str, Any] | None:
     """The counts of one row and seed, summed over the explore scenes (None when it was not explored)."""
     parts = []
     for scene in run.cfg.explore_scenes:
         d = run.data_dir(row, seed, scene)
         if not (d / "labels" / f"{column}.json").is_file():
             return None
-        parts.append(coverage(d, column, iof))
+        parts.append(coverage(d, column, iof, cache, threshold))
+        summary = json.loads((run.log_dir(row, seed, scene) / "explore" / "summary.json").read_text())
+        parts[-1].update(disagreement=float(summary["disagreement"]), explored_m2=float(summary["explored_m2"]))
     return {k: sum(p[k] for p in parts) for k in parts[0]}
+
+
+#: the per row-seed figures whose rank correlation with the cell's mAP@50 the report gives
+PREDICTORS = ("disagreement", "explored_m2", "objects", "labels", "label_correct", "corrections", "corruptions",
+              "false_labels", "precision")
+
+
+def spearman(x: np.ndarray, y: np.ndarray) -> float:
+    """Spearman's rank correlation of two (N,) arrays (average ranks for ties)."""
+    from scipy.stats import spearmanr
+
+    return float(spearmanr(x, y).statistic)
 
 
 def main() -> None:
@@ -105,33 +169,65 @@ def main() -> None:
     ap.add_argument("--config", type=Path, required=True, help="the table1 config the run was made with")
     ap.add_argument("--run", type=Path, required=True, help="a finished table1 output folder (with its rows/)")
     ap.add_argument("--column", default="reconciliation", help="the map-label column to read")
+    ap.add_argument("--detections", default="offtheshelf", help="the explored frames' detection cache")
     args = ap.parse_args()
     run = open_run(args.config, args.run)
     iof = run.cfg.finetune.get("ignore_iof", 0.5)
+    threshold = float(run.cfg.label.get("map_score_threshold", LabelConfig().map_score_threshold))
     table1 = json.loads((args.run / "table1.json").read_text())
     maps = {(c["row"], c["seed"]): 100 * c["map50"] for c in table1["cells"] if c["column"] == args.column}
     out = []
     for r in run.cfg.rows:
         for s in run.cfg.seeds:
-            st = row_seed(run, r.name, s, args.column, iof)
+            st = row_seed(run, r.name, s, args.column, iof, args.detections, threshold)
             if st is not None:
                 out.append({"row": r.name, "seed": s, "map50": maps.get((r.name, s)), **st})
                 print(f"{r.name} seed {s}: {st}", flush=True)
+    if not out:
+        raise SystemExit(f"error: {args.run}/rows holds no explored frames with {args.column} labels (the "
+                         "explored data is not committed: run the table first)")
     lines = [f"# What the {args.column} cells train on", "",
              f"Run `{args.run}` (`{args.config}`), labels of the `{args.column}` column, pooled over the explore "
              f"scenes. True objects in trained frames (frames with a label): labelled (a label overlaps with box IoU "
              f">= 0.5), ignored (inside an ignore region, intersection over the object's box >= {iof}) or trained as "
              "background; *skipped*: true boxes in frames without a label (not trained on). Objects: distinct true "
              "objects in the row's frames; instances: distinct map instances the labels come from. "
+             "What the labels teach: *right class* (labelled true boxes whose label has the true class); "
+             f"against the detector's own detections in the same frame (`{args.detections}`, score >= {threshold}, "
+             "best IoU >= 0.5): *corrections* (label right, detector wrong or missing), *corruptions* (label wrong, "
+             "detector right); *false labels*: labels on no true box (IoU < 0.5). "
              "`python benchmarks/table1_label_coverage.py` (its docstring gives the command).", "",
-             "| row | seed | cell mAP@50 | frames trained | labels | instances | objects | labelled | ignored | background | skipped |",
-             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "| row | seed | cell mAP@50 | frames trained | labels | instances | objects | labelled | ignored | background "
+             "| skipped | right class | corrections | corruptions | false labels |",
+             "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for o in out:
         m = "-" if o["map50"] is None else f"{o['map50']:.2f}"
         lines.append(f"| {o['row']} | {o['seed']} | {m} | {o['frames_trained']} / {o['frames']} | {o['labels']} | "
-                     f"{o['label_instances']} | {o['objects']} | {o['labelled']} | {o['ignored']} | {o['background']} | {o['skipped']} |")
+                     f"{o['label_instances']} | {o['objects']} | {o['labelled']} | {o['ignored']} | {o['background']} "
+                     f"| {o['skipped']} | {o['label_correct']} | {o['corrections']} | {o['corruptions']} | {o['false_labels']} |")
+    for o in out:
+        o["precision"] = o["label_correct"] / max(o["labels"], 1)
+    scored = [o for o in out if o["map50"] is not None]
+    corr = {}
+    if len(scored) >= 4:
+        y = np.array([o["map50"] for o in scored])
+        corr = {k: spearman(np.array([o[k] for o in scored], float), y) for k in PREDICTORS}
+        lines += ["", f"What goes with a cell's mAP@50: Spearman rank correlation over the {len(scored)} row-seeds "
+                  "(disagreement: the sum of the online top-down disagreement map, nats x 5 cm cells, and explored m²: "
+                  "both summed over the explore scenes; precision: right-class labels / labels).", "",
+                  "| figure | " + " | ".join(k.replace("_", " ") for k in PREDICTORS) + " |",
+                  "|---|" + "---:|" * len(PREDICTORS),
+                  "| Spearman rho with mAP@50 | " + " | ".join(f"{corr[k]:+.2f}" for k in PREDICTORS) + " |", "",
+                  "| row | " + " | ".join(k.replace("_", " ") for k in PREDICTORS) + " |",
+                  "|---|" + "---:|" * len(PREDICTORS)]
+        for r in dict.fromkeys(o["row"] for o in scored):
+            mine = [o for o in scored if o["row"] == r]
+            lines.append(f"| {r} (mean of {len(mine)}) | " + " | ".join(
+                f"{np.mean([o[k] for o in mine]):.{2 if k == 'precision' else 0}f}" for k in PREDICTORS) + " |")
     write_json_atomic(args.run / "label_coverage.json", {"run": str(args.run), "config": str(args.config),
-                                                         "column": args.column, "ignore_iof": iof, "rows": out})
+                                                         "column": args.column, "ignore_iof": iof,
+                                                         "detections": args.detections, "score_threshold": threshold,
+                                                         "rows": out, "spearman_with_map50": corr})
     write_bytes_atomic(args.run / "label_coverage.md", ("\n".join(lines) + "\n").encode())
     print(f"wrote {args.run / 'label_coverage.md'}")
 
