@@ -19,16 +19,6 @@ import numpy as np
 from lookaround_cli.evaluation.label_quality import box_iou_xywh
 
 
-def box_ioa_xywh(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """(N, M) intersection of xywh boxes over the area of the first."""
-    a = np.asarray(a, np.float64).reshape(-1, 4)
-    b = np.asarray(b, np.float64).reshape(-1, 4)
-    iw = np.clip(np.minimum((a[:, 0] + a[:, 2])[:, None], (b[:, 0] + b[:, 2])[None]) - np.maximum(a[:, None, 0], b[None, :, 0]), 0, None)
-    ih = np.clip(np.minimum((a[:, 1] + a[:, 3])[:, None], (b[:, 1] + b[:, 3])[None]) - np.maximum(a[:, None, 1], b[None, :, 1]), 0, None)
-    area = (a[:, 2] * a[:, 3])[:, None]
-    return np.where(area > 0, iw * ih / np.where(area > 0, area, 1), 0.0)
-
-
 class ViewSupport:
     """Per-instance counts of labelled frames and supported frames, frame by frame.
 
@@ -55,11 +45,7 @@ class ViewSupport:
             return
         np.add.at(self.views, ids, 1)
         if len(det_boxes):
-            import os
-            if os.environ.get("SUPPORT_IOA"):
-                hit = (box_ioa_xywh(boxes, det_boxes) >= self.iou).any(axis=1)
-            else:
-                hit = (box_iou_xywh(boxes, det_boxes) >= self.iou).any(axis=1)
+            hit = (box_iou_xywh(boxes, det_boxes) >= self.iou).any(axis=1)
             np.add.at(self.supported, ids[hit], 1)
 
     def ratio(self) -> np.ndarray:
