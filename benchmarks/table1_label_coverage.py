@@ -16,6 +16,10 @@ map labels of one column (``reconciliation`` by default):
   true box is a *correction* when the label's class is right and the detector's is wrong or
   missing, a *corruption* when the label's class is wrong and the detector's is right; labels
   that overlap no true box (IoU < 0.5) are *false labels* (they train a false positive);
+- how right the labels are by the map's own confidence: the labels binned by their ``score`` (the
+  consistent probability of the label's class, ``p[c]``), each bin's share of labels with the
+  true class (IoU >= 0.5), with another class on a true box, and on no true box; if the map's
+  confidence told right labels from wrong ones, a threshold on it would be a label filter;
 - what goes with a cell's mAP@50 across the row-seeds: Spearman's rank correlation of the cell's
   mAP@50 with each of these figures, the label precision and what the exploration collected
   (disagreement and explored area, from each log's ``explore/summary.json``), with every row's
@@ -53,6 +57,28 @@ from lookaround_cli.io.atomic import write_bytes_atomic, write_json_atomic  # no
 
 FATES = ("labelled", "ignored", "background")
 TEACH = ("label_correct", "corrections", "corruptions", "false_labels")
+#: edges of the label-score bins (the consistent probability of the label's class)
+SCORE_BINS = (0.0, 0.5, 0.7, 0.9, 1.0 + 1e-9)
+
+
+def by_score(label_boxes: np.ndarray, label_cls: np.ndarray, scores: np.ndarray, gt_boxes: np.ndarray,
+             gt_cls: np.ndarray) -> np.ndarray:
+    """(len(SCORE_BINS) - 1, 3) int counts of one frame's labels per score bin: labels, right class
+    (IoU >= 0.5 with a true box of its class), wrong class (IoU >= 0.5 with true boxes of other classes only)."""
+    out = np.zeros((len(SCORE_BINS) - 1, 3), np.int64)
+    if len(label_boxes) == 0:
+        return out
+    if len(gt_boxes):
+        hit = box_iou_xywh(label_boxes, gt_boxes) >= 0.5
+        right = (hit & (label_cls[:, None] == gt_cls[None])).any(axis=1)
+        wrong = hit.any(axis=1) & ~right
+    else:
+        right = wrong = np.zeros(len(label_boxes), bool)
+    b = np.clip(np.digitize(scores, SCORE_BINS) - 1, 0, len(SCORE_BINS) - 2)
+    np.add.at(out[:, 0], b, 1)
+    np.add.at(out[:, 1], b, right.astype(np.int64))
+    np.add.at(out[:, 2], b, wrong.astype(np.int64))
+    return out
 
 
 def inside(boxes: np.ndarray, regions: np.ndarray, iof: float) -> np.ndarray:
@@ -129,13 +155,19 @@ def coverage(data_dir: Path, column: str, iof: float, cache: str, threshold: flo
         c["corruptions"] += int((lab_hit & ~right & det_right).sum())
         lb = np.array([a["bbox"] for a in labels[img]], float)
         c["false_labels"] += int((box_iou_xywh(lb, gb).max(axis=1) < 0.5).sum())
+    conf = np.zeros((len(SCORE_BINS) - 1, 3), np.int64)
     for img, ls in labels.items():
         if img not in boxes:
             c["false_labels"] += len(ls)
+        objs = boxes.get(img, [])
+        conf += by_score(np.array([a["bbox"] for a in ls], float).reshape(-1, 4),
+                         np.array([a["category_id"] for a in ls]), np.array([a.get("score", 1.0) for a in ls], float),
+                         np.array([a["bbox"] for a in objs], float).reshape(-1, 4),
+                         np.array([a["category_id"] for a in objs]))
     return {"frames": len(gt["images"]), "frames_trained": sum(1 for v in labels.values() if v),
             "labels": sum(len(v) for v in labels.values()), "label_instances": len(instances),
             "objects": len({a.get("instance_id") for a in gt["annotations"] if not a.get("iscrowd")}),
-            **{k: int(c[k]) for k in (*FATES, "skipped", *TEACH)}}
+            **{k: int(c[k]) for k in (*FATES, "skipped", *TEACH)}, "by_score": conf.tolist()}
 
 
 def row_seed(run: Table1Run, row: str, seed: int, column: str, iof: float, cache: str,
@@ -149,7 +181,9 @@ def row_seed(run: Table1Run, row: str, seed: int, column: str, iof: float, cache
         parts.append(coverage(d, column, iof, cache, threshold))
         summary = json.loads((run.log_dir(row, seed, scene) / "explore" / "summary.json").read_text())
         parts[-1].update(disagreement=float(summary["disagreement"]), explored_m2=float(summary["explored_m2"]))
-    return {k: sum(p[k] for p in parts) for k in parts[0]}
+    out = {k: sum(p[k] for p in parts) for k in parts[0] if k != "by_score"}
+    out["by_score"] = np.sum([p["by_score"] for p in parts], axis=0).tolist()
+    return out
 
 
 #: the per row-seed figures whose rank correlation with the cell's mAP@50 the report gives
@@ -224,9 +258,19 @@ def main() -> None:
             mine = [o for o in scored if o["row"] == r]
             lines.append(f"| {r} (mean of {len(mine)}) | " + " | ".join(
                 f"{np.mean([o[k] for o in mine]):.{2 if k == 'precision' else 0}f}" for k in PREDICTORS) + " |")
+    edges = [f"{a:.1f}-{min(b, 1.0):.1f}" for a, b in zip(SCORE_BINS[:-1], SCORE_BINS[1:])]
+    lines += ["", "How right the labels are by their score (the consistent probability of the label's class), pooled "
+              "over each row's seeds: labels in the bin, and the shares with the true class / another class on a true "
+              "box / on no true box (IoU 0.5).", "",
+              "| row | " + " | ".join(f"score {e}" for e in edges) + " |", "|---|" + "---:|" * len(edges)]
+    for r in [*dict.fromkeys(o["row"] for o in out), "all rows"]:
+        m = np.sum([o["by_score"] for o in out if r in (o["row"], "all rows")], axis=0)
+        cells = [f"{n}: {rt / n:.0%} / {w / n:.0%} / {(n - rt - w) / n:.0%}" if n else "0" for n, rt, w in m]
+        lines.append(f"| {r} | " + " | ".join(cells) + " |")
     write_json_atomic(args.run / "label_coverage.json", {"run": str(args.run), "config": str(args.config),
                                                          "column": args.column, "ignore_iof": iof,
                                                          "detections": args.detections, "score_threshold": threshold,
+                                                         "score_bins": list(SCORE_BINS),
                                                          "rows": out, "spearman_with_map50": corr})
     write_bytes_atomic(args.run / "label_coverage.md", ("\n".join(lines) + "\n").encode())
     print(f"wrote {args.run / 'label_coverage.md'}")
