@@ -223,3 +223,39 @@ def test_config_file(tmp_path: Path) -> None:
     json.dumps(d)
     assert LabelConfig.from_dict(d) == LabelConfig()
     assert LabelConfig().min_area_px(240, 320) == 25.0
+
+
+def test_min_label_score_turns_unsure_instances_into_ignore_regions(scene_ds: Path, tmp_path: Path) -> None:
+    ds = Dataset(scene_ds)
+    full = run_label(ds, "gt-noisy:1", tmp_path / "all.json", NOART)
+    labels = [a for a in full.coco["annotations"] if not a.get("iscrowd")]
+    scores = sorted({a["score"] for a in labels})
+    assert len(scores) >= 3, "the noisy detections should give instances of different consensus"
+    tau = scores[len(scores) // 2]
+    part = run_label(ds, "gt-noisy:1", tmp_path / "part.json", dataclasses.replace(NOART, min_label_score=tau))
+    kept = [a for a in part.coco["annotations"] if not a.get("iscrowd")]
+    key = lambda a: (a["image_id"], a["instance_id"], tuple(a["bbox"]))  # noqa: E731
+    # the labels scoring tau or more are exactly those of the unfiltered run, the others are gone
+    assert sorted(map(key, kept)) == sorted(key(a) for a in labels if a["score"] >= tau)
+    assert all(a["score"] >= tau for a in kept)
+    low = [a for a in labels if a["score"] < tau]
+    assert low
+    demoted = [a for a in part.coco["annotations"] if a.get("from_instance")]
+    assert all(a["iscrowd"] == 1 and a["ignore_region"] for a in demoted)
+    # every demoted label became a region with its box, except where a kept label already covers it
+    regions = {(a["image_id"], a["from_instance"]): a["bbox"] for a in demoted}
+    from lookaround_cli.evaluation.label_quality import box_iou_xywh
+
+    uncovered = 0
+    for a in low:
+        same = [b["bbox"] for b in kept if b["image_id"] == a["image_id"]]
+        if same and box_iou_xywh([a["bbox"]], same).max() >= 0.5:
+            continue
+        uncovered += 1
+        assert np.allclose(regions[(a["image_id"], a["instance_id"])], a["bbox"], atol=0.01)
+    assert len(demoted) == uncovered > 0
+    before = sum(1 for a in full.coco["annotations"] if a.get("iscrowd"))
+    assert part.summary.ignore_regions == len(demoted) + before
+    assert any("min_label_score" in n and f"{len(demoted)} ignore region" in n for n in part.summary.notes)
+    with pytest.raises(InputError, match="min_label_score"):
+        LabelConfig(min_label_score=1.5)

@@ -170,6 +170,17 @@ def test_quick_path_produces_a_finite_table_and_resumes(tmp_path: Path, monkeypa
     # so does a change of the resolved label config (config.json records it, defaults included)
     rec = json.loads((out / "config.json").read_text())["label"]["reconciliation"]
     assert rec["min_view_support"] == 0.2 and rec["merge_codetected"] is True and rec["floor_clearance"] == 0.1
+    # a label config recorded before min_label_score existed resumes (its None computes what the code did then)
+    cfg_path = out / "config.json"
+    recorded = json.loads(cfg_path.read_text())
+    for v in recorded["label"].values():
+        del v["min_label_score"]
+    cfg_path.write_text(json.dumps(recorded))
+    run_table1(cfg, out, log=lambda m: None)
+    assert cell.stat().st_mtime_ns == mtime
+    # but a run that sets it is another config
+    with pytest.raises(InputError, match="another config"):
+        run_table1(dataclasses.replace(cfg, label={**cfg.label, "min_label_score": 0.7}), out, log=lambda m: None)
     from lookaround_cli.bench.table1 import Table1Run
     from lookaround_cli.labeling.config import LabelConfig
 

@@ -62,6 +62,17 @@ EXTENDABLE = ("seeds", "key_rows", "key_columns")
 EXECUTION = ("jobs",)
 
 
+#: label config keys added after runs were recorded, with the value that computes what the code before
+#: them did: a recorded run whose label config lacks one resumes when the new config has that value
+LABEL_KEYS_ADDED: dict[str, Any] = {"min_label_score": None}
+
+
+def _label_doc(doc: dict[str, Any]) -> dict[str, Any]:
+    """The per-column label configs of a config document, with :data:`LABEL_KEYS_ADDED` filled in
+    where a recorded document lacks them."""
+    return {c: {**LABEL_KEYS_ADDED, **v} if isinstance(v, dict) else v for c, v in (doc.get("label") or {}).items()}
+
+
 def _identity(doc: dict[str, Any]) -> dict[str, Any]:
     """A config document without its :data:`EXECUTION` keys."""
     return {**doc, "config": {k: v for k, v in (doc.get("config") or {}).items() if k not in EXECUTION}}
@@ -90,7 +101,7 @@ def _added(old: dict[str, Any], new: dict[str, Any]) -> dict[str, list[Any]] | N
     if not set(ca) <= set(cb) or [c for c in cb if c in ca] != ca:
         return None
     added["columns"] = [c for c in cb if c not in ca]
-    la, lb = dict(old.get("label") or {}), dict(new["label"])
+    la, lb = _label_doc(old), _label_doc(new)
     if a != b or any(lb.get(c) != v for c, v in la.items()) or set(lb) - set(la) - set(added["columns"]):
         return None
     return added
@@ -161,7 +172,7 @@ class Table1Run:
             if added is not None and any(added.values()):
                 self.log("adding " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in added.items() if v)
                          + f" to the run in {self.out}")
-            elif _identity(old).get("config") != _identity(doc)["config"] or old.get("label") != doc["label"]:
+            elif _identity(old).get("config") != _identity(doc)["config"] or _label_doc(old) != _label_doc(doc):
                 if not overwrite:
                     raise InputError(f"{self.out}: holds a table1 run with another config; pass --overwrite to "
                                      "start again, or another --out")

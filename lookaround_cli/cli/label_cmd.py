@@ -32,6 +32,10 @@ def label(
         None, "--min-view-support", min=0.0, max=1.0,
         help="Drop 3D instances that a detection overlaps in fewer than this share of the frames they project into "
              "(our addition; default 0.3; 0 keeps every instance, as the paper)."),
+    min_label_score: Optional[float] = typer.Option(
+        None, "--min-label-score", min=0.0, max=1.0,
+        help="Write the map instances whose consistent probability of their class is below this as ignore regions "
+             "instead of labels (our addition; default: keep all, as the paper)."),
     ignore_from: Optional[float] = typer.Option(
         None, "--ignore-from", min=0.0, max=1.0,
         help="Write the unlabelled detections scoring from this up to the method's threshold as ignore regions "
@@ -54,13 +58,15 @@ def label(
         changes["merge_codetected"] = merge_codetected
     if min_view_support is not None:
         changes["min_view_support"] = min_view_support
+    if min_label_score is not None:
+        changes["min_label_score"] = min_label_score
     if ignore_from is not None and no_ignore:
         raise InputError("--ignore-from and --no-ignore: give one of them")
     if ignore_from is not None:
         changes["ignore_score_threshold"] = ignore_from
     if no_ignore:
         changes["ignore_score_threshold"] = None
-    cfg = cfg.updated(changes, "--method/--no-artefacts/--merge-codetected/--min-view-support/--ignore-from")
+    cfg = cfg.updated(changes, "--method/--no-artefacts/--merge-codetected/--min-view-support/--min-label-score/--ignore-from")
     # A path the user types is relative to the working directory; the default lives in the dataset.
     out_path = out.resolve() if out is not None else ds.root / "labels" / f"{cfg.method}.json"
     with progress_bar("label", unit="frames") as update:

@@ -107,8 +107,9 @@ def detection_annotations(dets: FrameDetections, threshold: float, image_id: int
 
 
 def ignore_annotations(boxes: np.ndarray, labels: np.ndarray, scores: np.ndarray, label_boxes: np.ndarray,
-                       image_id: int, first_ann_id: int, max_iou: float = 0.5) -> list[dict[str, Any]]:
-    """Crowd annotations (ignore regions) for one frame's unsure detections.
+                       image_id: int, first_ann_id: int, max_iou: float = 0.5,
+                       instance_ids: np.ndarray | None = None) -> list[dict[str, Any]]:
+    """Crowd annotations (ignore regions) for one frame's unsure detections (or demoted instances).
 
     Args:
         boxes: (N, 4) xywh px boxes of the detections below the method's threshold.
@@ -119,6 +120,8 @@ def ignore_annotations(boxes: np.ndarray, labels: np.ndarray, scores: np.ndarray
         image_id: the frame's COCO image id.
         first_ann_id: id of the first annotation.
         max_iou: see ``label_boxes``.
+        instance_ids: (N,) map instance ids; a box with an id > 0 is a map instance below
+            ``min_label_score`` (not a detection), and its region records it as ``from_instance``.
     """
     from lookaround_cli.evaluation.label_quality import box_iou_xywh
 
@@ -135,4 +138,6 @@ def ignore_annotations(boxes: np.ndarray, labels: np.ndarray, scores: np.ndarray
             "segmentation": [[x, y, x + w, y, x + w, y + h, x, y + h]],
             "score": round(float(scores[n]), PROB_DECIMALS),
         })
+        if instance_ids is not None and instance_ids[n] > 0:
+            out[-1]["from_instance"] = int(instance_ids[n])
     return out

@@ -81,6 +81,11 @@ class LabelConfig:
             objects the detector agrees on across views and drops one-off mistakes and mask bleed,
             which the projection would otherwise copy into every view.
         support_iou: box IoU at which a detection supports a projection (our choice: 0.3).
+        min_label_score: map instances whose consistent probability of their own class is lower
+            are written as ignore regions (crowd boxes, as ``ignore_score_threshold``'s) in every
+            frame they project into, instead of as labels (None, the default: every instance is a
+            label, as in the paper). Our addition, a filter on the map's own confidence: the labels
+            of instances the views did not agree on train as neither object nor background.
         ignore_score_threshold: detections scoring from this up to the method's own threshold
             (``map_score_threshold`` or ``self_training_threshold``), and not overlapping a label
             of their frame (box IoU >= 0.5), are written as ignore regions: COCO crowd
@@ -118,6 +123,7 @@ class LabelConfig:
     floor_clearance: float | None = 0.10
     min_view_support: float | None = 0.3
     support_iou: float = 0.3
+    min_label_score: float | None = None
     ignore_score_threshold: float | None = 0.1
     gt_confidence: float = 1.0
     noise: dict[str, Any] = field(default_factory=dict)
@@ -143,6 +149,8 @@ class LabelConfig:
             raise InputError(f"min_view_support must be in [0, 1] or None, got {self.min_view_support}")
         if self.ignore_score_threshold is not None and not 0 <= self.ignore_score_threshold <= 1:
             raise InputError(f"ignore_score_threshold must be in [0, 1] or None, got {self.ignore_score_threshold}")
+        if self.min_label_score is not None and not 0 <= self.min_label_score <= 1:
+            raise InputError(f"min_label_score must be in [0, 1] or None, got {self.min_label_score}")
         if not 0 < self.support_iou <= 1:
             raise InputError(f"support_iou must be in (0, 1], got {self.support_iou}")
         if self.merge_rule not in ("mean", "max"):

@@ -110,6 +110,10 @@ class LabelResult:
     summary_path: Path
 
 
+#: one frame's ignore-region candidates: (N, 4) xywh px boxes, (N,) classes 1..K, (N,) scores and
+#: (N,) int64 map instance ids (0 for an unsure detection, else the instance it demotes)
+LowBoxes = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
+
 def map_groups(dataset: Dataset, per: str) -> list[MapGroup]:
     """The frames of each map: one group per episode (``per="episode"``) or one in all."""
     if per == "dataset":
@@ -266,14 +270,15 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
     total = len(ds) * ((3 if support_pass else 2) if cfg.uses_map else 1)
     done_map = done_support = done_proj = 0
     # detections below the threshold, kept for the ignore regions
-    low_boxes: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
+    # (boxes, classes, scores, instance ids: 0 for a detection, else the map instance it demotes)
+    low_boxes: dict[int, LowBoxes] = {}
 
     def unsure(i: int, dets: FrameDetections, keep: np.ndarray, xywh: np.ndarray) -> None:
         if cfg.ignore_score_threshold is None:
             return
         low = ~keep & (dets.scores >= cfg.ignore_score_threshold)
         if low.any():
-            low_boxes[i] = (xywh[low], dets.labels[low], dets.scores[low])
+            low_boxes[i] = (xywh[low], dets.labels[low], dets.scores[low], np.zeros(int(low.sum()), np.int64))
 
     try:
         for g in groups:
@@ -422,6 +427,8 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
                 t0 = time.perf_counter()
                 anns = projection_annotations(proj, inst.classes, inst.mean_probs, ids, i + 1, len(annotations) + 1,
                                               cfg.soft_targets)
+                if cfg.min_label_score is not None and anns:
+                    anns = _demote_unsure(anns, cfg.min_label_score, i, low_boxes, len(annotations) + 1)
                 timer.add("annotate_s", time.perf_counter() - t0)
                 annotations.extend(anns)
                 n_lab[i] = len(anns)
@@ -447,12 +454,13 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
             recorder.abort()
         raise
     ignored = _ignore_regions(low_boxes, annotations)
+    demoted = [a for a in ignored if "from_instance" in a]
     # Summary.
     summary = LabelSummary(method=cfg.method, detections=source.name, frames=len(ds), episodes=len(groups))
     summary.labels = len(annotations)
     summary.ignore_regions = len(ignored)
     if cfg.ignore_score_threshold is not None:
-        summary.notes.append(f"ignore regions: {len(ignored)} unlabelled detection(s) scoring {cfg.ignore_score_threshold:g} to "
+        summary.notes.append(f"ignore regions: {len(ignored) - len(demoted)} unlabelled detection(s) scoring {cfg.ignore_score_threshold:g} to "
                              f"{threshold:g}, written as crowd annotations (ignore_score_threshold)")
     summary.labels_per_frame = LabelSummary.per_frame_stats(n_lab)
     per_class = np.bincount(np.array([a["category_id"] for a in annotations], np.int64), minlength=K + 1)
@@ -472,6 +480,10 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
         if support_pass:
             summary.notes.append(f"view support: {dropped} instance(s) dropped, seen with a detection in fewer than "
                                  f"{cfg.min_view_support:.0%} of the frames they project into (min_view_support)")
+        if cfg.min_label_score is not None:
+            summary.notes.append(f"label score: {len({a['from_instance'] for a in demoted})} instance(s) with a consistent "
+                                 f"probability of their class below {cfg.min_label_score:g} written as {len(demoted)} "
+                                 "ignore region(s) instead of labels (min_label_score)")
         if cfg.merge_codetected:
             summary.notes.append(f"co-detection merge: {merged} instance(s) merged into touching ones "
                                  f"(merge_codetected = false keeps the paper's same-class components)")
@@ -522,7 +534,29 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
     return LabelResult(out, coco, summary, results, art_dir if want_art else None, summary_path)
 
 
-def _ignore_regions(low_boxes: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]], annotations: list[dict]) -> list[dict]:
+def _demote_unsure(anns: list[dict], min_score: float, i: int,
+                   low_boxes: dict[int, LowBoxes], first_id: int) -> list[dict]:
+    """Keep the annotations scoring ``min_score`` or more; add the others' boxes to frame ``i``'s
+    ignore-region candidates (with the instance id, so that the summary can count them).
+
+    Returns:
+        The kept annotations, renumbered from ``first_id``.
+    """
+    keep = [a for a in anns if a["score"] >= min_score]
+    low = [a for a in anns if a["score"] < min_score]
+    if low:
+        b = np.array([a["bbox"] for a in low], np.float64)
+        c = np.array([a["category_id"] for a in low], np.int64)
+        sc = np.array([a["score"] for a in low], np.float64)
+        inst = np.array([a["instance_id"] for a in low], np.int64)
+        new = (b, c, sc, inst)
+        low_boxes[i] = tuple(np.concatenate([o, n]) for o, n in zip(low_boxes[i], new)) if i in low_boxes else new
+    for k, a in enumerate(keep):
+        a["id"] = first_id + k
+    return keep
+
+
+def _ignore_regions(low_boxes: dict[int, LowBoxes], annotations: list[dict]) -> list[dict]:
     """Crowd annotations for the unsure detections of each frame (ids after the labels')."""
     if not low_boxes:
         return []
@@ -531,9 +565,9 @@ def _ignore_regions(low_boxes: dict[int, tuple[np.ndarray, np.ndarray, np.ndarra
         by_image.setdefault(int(a["image_id"]), []).append(a["bbox"])
     out: list[dict] = []
     for i in sorted(low_boxes):
-        b, lab, sc = low_boxes[i]
+        b, lab, sc, inst = low_boxes[i]
         lb = np.asarray(by_image.get(i + 1, []), np.float64).reshape(-1, 4)
-        out.extend(ignore_annotations(b, lab, sc, lb, i + 1, len(annotations) + len(out) + 1))
+        out.extend(ignore_annotations(b, lab, sc, lb, i + 1, len(annotations) + len(out) + 1, instance_ids=inst))
     return out
 
 
