@@ -63,14 +63,15 @@ def test_label_cli_methods_and_out_outside_dataset(small_ds: Path, tmp_path: Pat
         out4 = tmp_path / "ign.json"
         assert main(["label", str(small_ds), "-d", "gt", "--out", str(out4), "--no-artefacts", "--overwrite", *flags]) == 0
         assert json.loads(out4.read_text())["info"]["config"]["ignore_score_threshold"] == want
-    # gt detections: every instance has probability 1 of its class, so 1.0 keeps every label
+    # gt detections: every instance has probability 1 of its class, so 1.0 keeps every label (those of the
+    # last run above, which differs only in its ignore regions) and demotes none
     out5 = tmp_path / "score.json"
     assert main(["label", str(small_ds), "-d", "gt", "--out", str(out5), "--no-artefacts", "--min-label-score", "1.0"]) == 0
     doc5 = json.loads(out5.read_text())
     assert doc5["info"]["config"]["min_label_score"] == 1.0
-    labels3 = [a for a in json.loads(out3.read_text())["annotations"] if not a.get("iscrowd")]
-    assert len([a for a in doc5["annotations"] if not a.get("iscrowd")]) > 0
-    assert not any(a.get("from_instance") for a in doc5["annotations"]) and labels3
+    boxes = lambda doc: [(a["image_id"], a["instance_id"], a["bbox"]) for a in doc["annotations"] if not a.get("iscrowd")]  # noqa: E731
+    assert boxes(doc5) == boxes(json.loads(out4.read_text())) and boxes(doc5)
+    assert not any(a.get("from_instance") for a in doc5["annotations"])
 
 
 def test_label_cli_errors(small_ds: Path, capsys) -> None:

@@ -114,6 +114,7 @@ class LabelResult:
 #: (N,) int64 map instance ids (0 for an unsure detection, else the instance it demotes)
 LowBoxes = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
+
 def map_groups(dataset: Dataset, per: str) -> list[MapGroup]:
     """The frames of each map: one group per episode (``per="episode"``) or one in all."""
     if per == "dataset":
