@@ -16,6 +16,10 @@ Run (after the Table I runs that made the datasets)::
         --scenes shifted-302 shifted-303 --row-names random-goals look-around --tag validation
     .venv/bin/python benchmarks/bench_label_settings.py --rows benchmarks/results/table1_strict_support/rows \\
         --scenes shifted-300 shifted-301 --row-names random-goals frontier look-around --tag table1
+    .venv/bin/python benchmarks/bench_label_settings.py --rows benchmarks/results/table1_long_detector_seeds/rows \\
+        --scenes shifted-300 shifted-301 shifted-304 shifted-305 shifted-306 shifted-307 --seed 0 \\
+        --tag long_detector_seed0 --variants "merge, support 0.2" "merge, support 0.2, mean class rule" \\
+        "merge, support 0.2, label score 0.7"
 
 Writes ``benchmarks/results/label_settings_TAG.json`` and ``.md``.
 """
@@ -35,7 +39,6 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from lookaround_cli import __version__  # noqa: E402
-from lookaround_cli.config_file import apply_to_dataclass  # noqa: E402
 from lookaround_cli.errors import InputError  # noqa: E402
 from lookaround_cli.evaluation.label_quality import label_quality  # noqa: E402
 from lookaround_cli.labeling.config import LabelConfig  # noqa: E402
@@ -54,6 +57,9 @@ VARIANTS: dict[str, dict] = {
     "merge, support 0.2, map score 0.3": {"merge_codetected": True, "min_view_support": 0.2, "map_score_threshold": 0.3},
     "merge, support 0.3, map score 0.3": {"merge_codetected": True, "min_view_support": 0.3, "map_score_threshold": 0.3},
     "merge, support 0.2, map score 0.6": {"merge_codetected": True, "min_view_support": 0.2, "map_score_threshold": 0.6},
+    "merge, support 0.2, mean class rule": {"merge_codetected": True, "min_view_support": 0.2,
+                                            "map": {"class_rule": "mean"}},
+    "merge, support 0.2, label score 0.7": {"merge_codetected": True, "min_view_support": 0.2, "min_label_score": 0.7},
 }
 
 
@@ -68,7 +74,7 @@ def score_variant(datasets: list[Path], keys: dict, work: Path) -> dict:
     Returns:
         ``{"tp", "labels", "gt", "precision", "recall", "per_dataset": {name: {...}}, "seconds"}``.
     """
-    cfg = apply_to_dataclass(LabelConfig(method="seal"), dict(keys, artefacts=False, viz_samples=0), "variant")
+    cfg = LabelConfig(method="seal").updated(dict(keys, artefacts=False, viz_samples=0), "variant")
     tot = {"tp": 0, "labels": 0, "gt": 0}
     per: dict[str, dict] = {}
     t0 = time.perf_counter()

@@ -15,7 +15,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from lookaround_cli.bench.config import load_table1_config  # noqa: E402
-from lookaround_cli.bench.table1 import Cell, Table1Run, run_cell, slug  # noqa: E402
+from lookaround_cli.bench.table1 import Cell, Table1Run, run_cell, same_run, slug  # noqa: E402
 
 
 def rerun_parser(doc: str) -> argparse.ArgumentParser:
@@ -36,7 +36,7 @@ def table_cell(doc: dict[str, Any], row: str, column: str, seed: int) -> dict[st
 def open_run(config: Path, run_dir: Path) -> Table1Run:
     """The finished run in ``run_dir``; exits when it was made with another config."""
     run = Table1Run(load_table1_config(config), run_dir)
-    if json.loads((run_dir / "config.json").read_text()).get("config") != run.config_doc()["config"]:
+    if not same_run(json.loads((run_dir / "config.json").read_text()), run.config_doc(), labels=False):
         raise SystemExit(f"error: {run_dir} was not made with {config}")
     return run
 

@@ -90,6 +90,37 @@ def test_config_file_yaml_and_errors(tmp_path: Path) -> None:
     p.write_text("columns: [seal, magic]\n")
     with pytest.raises(InputError, match="magic"):
         load_table1_config(p)
+    # a nested map table reaches the voxel map config of every label column
+    p.write_text("label: {min_view_support: 0.5, map: {class_rule: mean}}\n")
+    from lookaround_cli.bench.table1 import Table1Run
+
+    lab = Table1Run(load_table1_config(p), tmp_path / "run").label_config("reconciliation")
+    assert lab.map.class_rule == "mean" and lab.map.voxel_size == 0.05 and lab.min_view_support == 0.5
+    p.write_text("label_detections: oracle\n")
+    with pytest.raises(InputError, match="label_detections"):
+        load_table1_config(p)
+
+
+def test_label_detections_pick_the_label_source(tmp_path: Path) -> None:
+    from lookaround_cli.bench.table1 import Table1Run
+    from lookaround_cli.labeling.synthetic import write_box_dataset
+
+    cfg = dataclasses.replace(Table1Config(), explore_scenes=("shifted:300",), label_detections="gt-noisy",
+                              label={"artefacts": False})
+    run = Table1Run(cfg, tmp_path / "t1", log=lambda m: None)
+    d = run.data_dir("Look Around", 3, "shifted:300")
+    write_box_dataset(d, episodes=1, frames=8, seed=0)
+    stats = run.label("Look Around", 3, ("reconciliation", "ground-truth"))
+    doc = json.loads((d / "labels" / "reconciliation.json").read_text())
+    # the row's seed seeds the noise; the summary carries the labels' quality against the true masks
+    assert doc["info"]["detections"]["name"] == "gt-noisy:3" and doc["info"]["detections"]["seed"] == 3
+    assert stats["reconciliation"]["shifted:300"]["quality"]["labels"]["overall"]["tp"] > 0
+    assert not (d / "labels" / "ground-truth.json").exists()
+    # the detector's labels need its cached detections, which this dataset lacks
+    run2 = Table1Run(dataclasses.replace(cfg, label_detections="detector"), tmp_path / "t2", log=lambda m: None)
+    write_box_dataset(run2.data_dir("Look Around", 3, "shifted:300"), episodes=1, frames=8, seed=0)
+    with pytest.raises(InputError, match="offtheshelf"):
+        run2.label("Look Around", 3, ("reconciliation",))
 
 
 def test_quick_path_produces_a_finite_table_and_resumes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -170,9 +201,11 @@ def test_quick_path_produces_a_finite_table_and_resumes(tmp_path: Path, monkeypa
     # so does a change of the resolved label config (config.json records it, defaults included)
     rec = json.loads((out / "config.json").read_text())["label"]["reconciliation"]
     assert rec["min_view_support"] == 0.2 and rec["merge_codetected"] is True and rec["floor_clearance"] == 0.1
-    # a label config recorded before min_label_score existed resumes (its None computes what the code did then)
+    # a config recorded before label_detections and min_label_score existed resumes (their values
+    # "detector" and None compute what the code did then)
     cfg_path = out / "config.json"
     recorded = json.loads(cfg_path.read_text())
+    del recorded["config"]["label_detections"]
     for v in recorded["label"].values():
         del v["min_label_score"]
     cfg_path.write_text(json.dumps(recorded))

@@ -101,6 +101,10 @@ class Table1Config:
             row with the highest first-seed mAP@50 in the first key column.
         explore_detector: detections that build the robot's online map while exploring: ``detector``
             (the off-the-shelf detector, as on a real robot) or ``gt-noisy``.
+        label_detections: detections the label-free columns label from: ``detector`` (the
+            off-the-shelf detector's, cached on the explored frames) or ``gt-noisy`` (the
+            simulator's true masks with view-dependent class noise, seeded by the row's seed: the
+            error model the map can outvote; a diagnosis, not a label-free method).
         goal_interval: most steps spent on one goal.
         finetune: :class:`~lookaround_cli.detection.engine.TrainConfig` keys shared by every cell
             (the soft/triplet switches are set per column).
@@ -124,6 +128,7 @@ class Table1Config:
     key_rows: tuple[str, ...] = ("Look Around", BEST_BASELINE)
     key_columns: tuple[str, ...] = ("reconciliation",)
     explore_detector: str = "detector"
+    label_detections: str = "detector"
     goal_interval: int = 20
     finetune: dict[str, Any] = field(default_factory=_default_finetune)
     label: dict[str, Any] = field(default_factory=_default_label)
@@ -154,6 +159,8 @@ class Table1Config:
             raise InputError(f"table1: scenes {sorted(overlap)} are both explored and tested; the test set must be unseen")
         if self.explore_detector not in ("detector", "gt-noisy"):
             raise InputError(f"table1 explore_detector must be 'detector' or 'gt-noisy', got {self.explore_detector!r}")
+        if self.label_detections not in ("detector", "gt-noisy"):
+            raise InputError(f"table1 label_detections must be 'detector' or 'gt-noisy', got {self.label_detections!r}")
         if self.steps_per_scene < 1 or self.test_views < 1 or self.jobs < 1:
             raise InputError("table1: steps_per_scene, test_views and jobs must be >= 1")
         if not Path(self.detector).is_file() and self.detector.upper() != "DEFAULT":

@@ -62,8 +62,10 @@ EXTENDABLE = ("seeds", "key_rows", "key_columns")
 EXECUTION = ("jobs",)
 
 
-#: label config keys added after runs were recorded, with the value that computes what the code before
-#: them did: a recorded run whose label config lacks one resumes when the new config has that value
+#: config keys (of the table and of the label configs) added after runs were recorded, with the value
+#: that computes what the code before them did: a recorded run that lacks one resumes when the new
+#: config has that value
+CONFIG_KEYS_ADDED: dict[str, Any] = {"label_detections": "detector"}
 LABEL_KEYS_ADDED: dict[str, Any] = {"min_label_score": None}
 
 
@@ -74,8 +76,15 @@ def _label_doc(doc: dict[str, Any]) -> dict[str, Any]:
 
 
 def _identity(doc: dict[str, Any]) -> dict[str, Any]:
-    """A config document without its :data:`EXECUTION` keys."""
-    return {**doc, "config": {k: v for k, v in (doc.get("config") or {}).items() if k not in EXECUTION}}
+    """A config document without its :data:`EXECUTION` keys, with :data:`CONFIG_KEYS_ADDED` filled in."""
+    cfg = {**CONFIG_KEYS_ADDED, **(doc.get("config") or {})}
+    return {**doc, "config": {k: v for k, v in cfg.items() if k not in EXECUTION}}
+
+
+def same_run(old: dict[str, Any], new: dict[str, Any], labels: bool = True) -> bool:
+    """Whether two ``config.json`` documents compute the same run (:data:`EXECUTION` keys aside);
+    ``labels=False`` compares the table's config only, not the resolved label configs."""
+    return _identity(old)["config"] == _identity(new)["config"] and (not labels or _label_doc(old) == _label_doc(new))
 
 
 def _added(old: dict[str, Any], new: dict[str, Any]) -> dict[str, list[Any]] | None:
@@ -148,10 +157,10 @@ class Table1Run:
     # ------------------------------------------------------------------ stages
     def label_config(self, method: str) -> Any:
         """The resolved :class:`LabelConfig` of one perception column."""
-        from lookaround_cli.config_file import apply_to_dataclass
         from lookaround_cli.labeling.config import LabelConfig
 
-        return apply_to_dataclass(LabelConfig(method=method), dict(self.cfg.label), "table1 label")
+        # updated() merges a nested ``map`` table into the MapConfig (a plain replace would leave a dict)
+        return LabelConfig(method=method).updated(dict(self.cfg.label), "table1 label")
 
     def config_doc(self) -> dict[str, Any]:
         """What ``config.json`` records: the run's config and the resolved label config of each
@@ -172,7 +181,7 @@ class Table1Run:
             if added is not None and any(added.values()):
                 self.log("adding " + ", ".join(f"{k.replace('_', ' ')} {v}" for k, v in added.items() if v)
                          + f" to the run in {self.out}")
-            elif _identity(old).get("config") != _identity(doc)["config"] or _label_doc(old) != _label_doc(doc):
+            elif not same_run(old, doc):
                 if not overwrite:
                     raise InputError(f"{self.out}: holds a table1 run with another config; pass --overwrite to "
                                      "start again, or another --out")
@@ -270,13 +279,14 @@ class Table1Run:
             if col == "ground-truth":
                 continue
             per_scene = {}
+            source = "offtheshelf" if self.cfg.label_detections == "detector" else f"gt-noisy:{seed}"
             for scene_spec in self.cfg.explore_scenes:
                 d = self.data_dir(row, seed, scene_spec)
                 lab = d / "labels" / f"{col}.json"
                 summ = lab.with_name(f"{col}.summary.json")
                 if not lab.is_file() or not summ.is_file():
                     t0 = time.time()
-                    run_label(d, "offtheshelf", lab, self.label_config(col), overwrite=True)
+                    run_label(d, source, lab, self.label_config(col), overwrite=True)
                     self._time("label", t0)
                 per_scene[scene_spec] = json.loads(summ.read_text()) if summ.is_file() else {}
             out[col] = per_scene
