@@ -157,10 +157,9 @@ class Table1Config:
         overlap = set(self.explore_scenes) & set(self.test_scenes)
         if overlap:
             raise InputError(f"table1: scenes {sorted(overlap)} are both explored and tested; the test set must be unseen")
-        if self.explore_detector not in ("detector", "gt-noisy"):
-            raise InputError(f"table1 explore_detector must be 'detector' or 'gt-noisy', got {self.explore_detector!r}")
-        if self.label_detections not in ("detector", "gt-noisy"):
-            raise InputError(f"table1 label_detections must be 'detector' or 'gt-noisy', got {self.label_detections!r}")
+        for key in ("explore_detector", "label_detections"):
+            if getattr(self, key) not in ("detector", "gt-noisy"):
+                raise InputError(f"table1 {key} must be 'detector' or 'gt-noisy', got {getattr(self, key)!r}")
         if self.steps_per_scene < 1 or self.test_views < 1 or self.jobs < 1:
             raise InputError("table1: steps_per_scene, test_views and jobs must be >= 1")
         if not Path(self.detector).is_file() and self.detector.upper() != "DEFAULT":
