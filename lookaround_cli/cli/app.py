@@ -8,12 +8,17 @@ import sys
 # Before numpy loads: OpenBLAS worker threads spin after each matrix product and take the cores
 # from Open3D's ray caster and torch (measured: 2x slower rendering on 2 cores).
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+# OpenCV's own log lines ("[ WARN:0@1.2] imread_(...)") would follow our one-line errors about the same image.
+os.environ.setdefault("OPENCV_LOG_LEVEL", "FATAL")
+
+from collections.abc import Callable
 
 import typer
-from rich.console import Console
+import typer.core
 from rich.text import Text
 
 from lookaround_cli import __version__
+from lookaround_cli.cli.progress import make_console
 from lookaround_cli.errors import LookaroundError
 
 app = typer.Typer(
@@ -24,8 +29,20 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
     add_completion=False,
 )
-err_console = Console(stderr=True)
-_state = {"debug": False}
+err_console = make_console()
+_state: dict = {"debug": False, "interrupt": None}
+
+# A flag takes no value: typer's help shows "<bool>" beside every flag, which reads as if it wanted one.
+_display_type_rich = typer.core.TyperOption.display_type_rich
+
+
+def _flag_without_type(self: typer.core.TyperOption, ctx):  # type: ignore[no-untyped-def]
+    if self.is_flag and not self.count:
+        return None
+    return _display_type_rich(self, ctx)
+
+
+typer.core.TyperOption.display_type_rich = _flag_without_type  # type: ignore[method-assign]
 
 
 def _version(value: bool) -> None:
@@ -42,6 +59,19 @@ def _root(
     _state["debug"] = debug
 
 
+def on_interrupt(note: str | Callable[[], str] | None) -> None:
+    """Say what Ctrl-C would leave behind: the CLI prints ``note`` (or its result) after "interrupted".
+
+    Commands call this before their long work, naming what is kept and how to resume, e.g.
+    ``"detections done so far are kept in D; rerun the same command to resume"``.
+
+    Args:
+        note: the sentence, a function returning it (evaluated at the interrupt, so it can look at
+            what exists then), or None to clear it.
+    """
+    _state["interrupt"] = note
+
+
 def _register() -> None:
     """Import every ``lookaround_cli/cli/*_cmd.py``; each adds its command(s) to ``app`` on import."""
     import importlib
@@ -54,37 +84,69 @@ def _register() -> None:
             importlib.import_module(f"lookaround_cli.cli.{mod}")
 
 
+def _interrupted() -> int:
+    note = _state["interrupt"]
+    if callable(note):
+        try:
+            note = note()
+        except Exception:  # the note must never hide the interrupt itself
+            note = None
+    err_console.print(Text.assemble(("interrupted", "bold yellow"), f": {note}" if note else ""), highlight=False, soft_wrap=True)
+    return 130
+
+
+def _usage_error(e: Exception) -> int:
+    """Print a click usage error as click does (usage line, hint, message); its exit code (2)."""
+    from typer import rich_utils
+
+    if type(e).__name__ != "NoArgsIsHelpError":  # that one has printed the help already
+        rich_utils.rich_format_error(e)  # type: ignore[arg-type]
+    return int(getattr(e, "exit_code", 2))
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Console-script entry point: run the app, print user errors as one line, return the exit code."""
+    """Console-script entry point: run the app, print user errors as one line, return the exit code.
+
+    Exit codes: 0 success; 2 a problem with the input or a usage error; 130 interrupted (Ctrl-C);
+    1 an internal error (a bug: the message says to rerun with ``--debug``).
+    """
+    try:  # the installed typer bundles its own click: `click.exceptions.ClickException` never matches
+        from typer._click.exceptions import ClickException
+    except ImportError:  # pragma: no cover - a typer that uses the click package again
+        from click.exceptions import ClickException
+
     _register()
+    _state["interrupt"] = None
     debug = "--debug" in (argv if argv is not None else sys.argv[1:])
     try:
-        app(args=argv, standalone_mode=False)
+        rv = app(args=argv, standalone_mode=False, prog_name="lookaround")
     except LookaroundError as e:
         if debug:
             err_console.print_exception()
-        # Text, not markup: messages quote things like 'lookaround[viz]' that rich would eat.
-        err_console.print(Text.assemble(("error: ", "bold red"), str(e)), highlight=False, soft_wrap=True)
+        # Text, not markup: messages quote things like 'lookaround[viz]' that rich would eat. One line,
+        # even when a message quotes a library's multi-line text.
+        msg = str(e) if "\n" not in str(e) else " ".join(str(e).split())
+        err_console.print(Text.assemble(("error: ", "bold red"), msg), highlight=False, soft_wrap=True)
         return e.exit_code
     except typer.Exit as e:
-        return e.exit_code
+        return _interrupted() if e.exit_code == 130 else e.exit_code
     except KeyboardInterrupt:
-        err_console.print("[yellow]interrupted[/]")
-        return 130
-    except Exception as e:  # click usage errors arrive here too
-        import click
-
-        if isinstance(e, click.exceptions.ClickException):
-            e.show()
-            return e.exit_code
-        if isinstance(e, click.exceptions.Abort):
-            return 1
+        return _interrupted()
+    except ClickException as e:  # usage errors (missing option, bad value, unknown command or flag)
+        return _usage_error(e)
+    except typer.Abort:
+        return 1
+    except Exception as e:
         if debug:
             err_console.print_exception()
         else:
             err_console.print(Text.assemble(("internal error: ", "bold red"),
-                                            f"{type(e).__name__}: {e} (rerun with --debug for the traceback)"), highlight=False)
+                                            f"{type(e).__name__}: {e} (rerun with --debug for the traceback)"),
+                              highlight=False, soft_wrap=True)
         return 1
+    # standalone_mode=False: typer turns Ctrl-C into Exit(130) and *returns* its code.
+    if isinstance(rv, int) and not isinstance(rv, bool) and rv != 0:
+        return _interrupted() if rv == 130 else rv
     return 0
 
 
