@@ -6,9 +6,17 @@
 2. ``detect`` throughput (frames/s) with fp32 / bf16 autocast, with and without channels_last,
    and whether bf16 gives the same detections (agreement with fp32 and mAP@50 against ground truth).
 
+3. ``--speed``: ``detect`` frames/s and frames per CPU-second at 640x480 (real frames of
+   ``../shared/data/open3d_livingroom``) for ResNet50-FPN Mask R-CNN (the paper's architecture,
+   random weights: no COCO weights exist offline) and the compact detector (trained weights), fp32
+   against bf16 autocast + channels_last, at several batch sizes, with the agreement of the
+   detections (meaningful for the trained compact detector only). Results go to
+   ``benchmarks/results/bench_detector_speed.{json,md}``.
+
 Usage::
 
-    python benchmarks/bench_detector.py --data DATASET [--weights CKPT] [--archs compact,r50]
+    python -m benchmarks.bench_detector --data DATASET [--weights CKPT] [--archs compact,r50]
+    python -m benchmarks.bench_detector --speed [--weights CKPT] [--speed-frames 4] [--threads 1]
 
 ``DATASET`` needs ground truth with ``instance_id`` (e.g. ``lookaround sim testset``; the committed
 results use ``test-source-60`` made by ``data_samples/detector/make_compact_detector.sh``); soft
@@ -20,7 +28,6 @@ from __future__ import annotations
 import argparse
 import json
 import platform
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -28,19 +35,18 @@ from pathlib import Path
 import numpy as np
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from benchmarks.common import ROOT, timed_step
 
-from lookaround_cli.detection.checkpoint import build_from_weights, load_weights  # noqa: E402
-from lookaround_cli.detection.class_map import ClassMap  # noqa: E402
-from lookaround_cli.detection.config import InferenceConfig, LossConfig, default_config  # noqa: E402
-from lookaround_cli.detection.inference import Detector, DetectorInfo, cpu_has_native_bf16  # noqa: E402
-from lookaround_cli.detection.models import build_detector  # noqa: E402
-from lookaround_cli.detection.sampler import InstanceGroupBatchSampler  # noqa: E402
-from lookaround_cli.detection.train_data import LabelledFrames, LabelSource, collate  # noqa: E402
-from lookaround_cli.evaluation.coco_eval import evaluate_boxes  # noqa: E402
-from lookaround_cli.evaluation.predictions import frame_image_ids, frames_to_results  # noqa: E402
-from lookaround_cli.io.dataset import Dataset  # noqa: E402
+from lookaround_cli.detection.checkpoint import build_from_weights, load_weights
+from lookaround_cli.detection.class_map import ClassMap
+from lookaround_cli.detection.config import InferenceConfig, LossConfig, default_config
+from lookaround_cli.detection.inference import Detector, DetectorInfo, cpu_has_native_bf16
+from lookaround_cli.detection.models import build_detector
+from lookaround_cli.detection.sampler import InstanceGroupBatchSampler
+from lookaround_cli.detection.train_data import LabelledFrames, LabelSource, collate
+from lookaround_cli.evaluation.coco_eval import evaluate_boxes
+from lookaround_cli.evaluation.predictions import frame_image_ids, frames_to_results
+from lookaround_cli.io.dataset import Dataset
 
 
 def soft_labels(ds: Dataset, out: Path) -> Path:
@@ -62,18 +68,6 @@ def make_model(arch: str, weights: str | None, losses: LossConfig):
         return build_from_weights(load_weights(weights), losses, overrides={"frozen_bn": True})
     torch.manual_seed(0)
     return build_detector(default_config(arch, min_size=240, max_size=320), losses)
-
-
-def timed_step(model, state: dict, opt: torch.optim.Optimizer, imgs, tg, seed: int) -> float:
-    """Seconds of one training step (forward, backward, ``opt`` step) from the weights ``state``."""
-    model.load_state_dict(state)
-    torch.manual_seed(seed)
-    t0 = time.perf_counter()
-    losses = model(imgs, tg)
-    sum(losses.values()).backward()
-    opt.step()
-    opt.zero_grad(set_to_none=True)
-    return time.perf_counter() - t0
 
 
 def bench_finetune(ds: Dataset, arch: str, weights: str | None, steps: int, micro: int, reps: int) -> dict:
@@ -179,9 +173,110 @@ def bench_detect(ds: Dataset, arch: str, weights: str | None, frames: int, batch
     return {"arch": arch, "weights": weights, "frames": frames, "batch": batch, "repeats": reps, "rows": rows}
 
 
+def speed_images(n: int) -> tuple[str, list[np.ndarray]]:
+    """``n`` 640x480 RGB frames of the Open3D living room (a smooth synthetic pattern without it)."""
+    import cv2
+
+    from benchmarks.common import SHARED_DATA
+
+    files = sorted((SHARED_DATA / "open3d_livingroom" / "image").glob("*.jpg"))[: 7 * n: 7]
+    if len(files) == n:
+        return "open3d_livingroom", [cv2.cvtColor(cv2.imread(str(f)), cv2.COLOR_BGR2RGB) for f in files]
+    y, x = np.mgrid[0:480, 0:640]
+    return "synthetic", [np.stack([(x + 9 * i) % 256, (y + 5 * i) % 256, (x + y) % 256], -1).astype(np.uint8) for i in range(n)]
+
+
+def bench_detect_speed(arch: str, weights: str | None, images: list[np.ndarray], batches: list[int], reps: int) -> dict:
+    """frames/s (wall) and frames per CPU-second of fp32 and bf16 + channels_last per batch size, and their agreement."""
+    rows, outputs = [], {}
+    native = cpu_has_native_bf16()
+    for precision, cl in (("fp32", False), ("fp32", True), ("bf16", True)):
+        # emulated bf16 (no AVX512-BF16 / AMX) is several times slower: one batch size is enough to show it
+        for batch in (batches if precision == "fp32" or native else batches[:1]):
+            icfg = InferenceConfig(batch_size=batch, precision=precision, channels_last=cl, device="cpu")
+            if weights:
+                det = Detector.from_weights(weights, config=icfg)
+            else:
+                cfg = default_config(arch, min_size=480, max_size=640)
+                torch.manual_seed(0)
+                det = Detector(build_detector(cfg), DetectorInfo(cfg, ClassMap.from_names(cfg.class_names, cfg.class_names), "", "random"), icfg)
+            det(images[:batch])  # warm-up
+            wall = cpu = float("inf")
+            for _ in range(reps):
+                t0, c0 = time.perf_counter(), time.process_time()
+                out = []
+                for b in range(0, len(images), batch):
+                    out.extend(det(images[b:b + batch]))
+                wall, cpu = min(wall, time.perf_counter() - t0), min(cpu, time.process_time() - c0)
+            key = f"{precision}{'+channels_last' if cl else ''}"
+            outputs.setdefault(key, out)
+            rows.append({"config": key, "batch": batch, "frames_per_s": round(len(images) / wall, 4),
+                         "frames_per_cpu_s": round(len(images) / cpu, 4), "detections": int(sum(len(o) for o in out)),
+                         "input_size": [int(det.info.model_config.min_size), int(det.info.model_config.max_size)]})
+            print(json.dumps({"arch": arch, **rows[-1]}), flush=True)
+    agree, diff = _match(outputs["fp32"], outputs["bf16+channels_last"])
+    agree_cl, _ = _match(outputs["fp32"], outputs["fp32+channels_last"])
+    best = {k: max((r for r in rows if r["config"] == k), key=lambda r: r["frames_per_cpu_s"]) for k in outputs}
+    return {"arch": arch, "weights": weights or "random", "frames": len(images), "repeats": reps, "rows": rows,
+            "agreement_bf16_vs_fp32": round(agree, 4), "max_score_diff": round(diff, 4),
+            "agreement_fp32_channels_last_vs_fp32": round(agree_cl, 4), "cpu_native_bf16": native,
+            "speedup_fp32_cl_vs_fp32_cpu": round(best["fp32+channels_last"]["frames_per_cpu_s"] / best["fp32"]["frames_per_cpu_s"], 3),
+            "best_batch": {k: v["batch"] for k, v in best.items()},
+            "speedup_bf16_cl_vs_fp32_cpu": round(best["bf16+channels_last"]["frames_per_cpu_s"] / best["fp32"]["frames_per_cpu_s"], 3),
+            "speedup_bf16_cl_vs_fp32_wall": round(best["bf16+channels_last"]["frames_per_s"] / best["fp32"]["frames_per_s"], 3)}
+
+
+def speed_main(a: argparse.Namespace) -> None:
+    import os
+
+    source, images = speed_images(a.speed_frames)
+    res = {"machine": {"python": platform.python_version(), "torch": torch.__version__, "threads": a.threads,
+                       "cpu_native_bf16": cpu_has_native_bf16(), "processor": platform.processor() or platform.machine(),
+                       "device": "cpu"},
+           "images": source, "frames": len(images), "load_average_1min": [round(os.getloadavg()[0], 1)], "detect": []}
+    for arch in a.speed_archs.split(","):
+        w = a.weights if arch in ("compact", "maskrcnn_mobilenet_v3_fpn") else None
+        batches = [int(b) for b in (a.speed_batches if w else a.speed_batches_r50).split(",")]
+        res["detect"].append(bench_detect_speed(arch, w, images, batches, a.reps))
+        res["load_average_1min"].append(round(os.getloadavg()[0], 1))
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "bench_detector_speed.json").write_text(json.dumps(res, indent=2) + "\n")
+    lines = ["# Detector speed at 640x480 (CPU)", "",
+             f"Command: `python -m benchmarks.bench_detector --speed{' --weights ' + a.weights if a.weights else ''} "
+             f"--speed-archs {a.speed_archs} --speed-frames {a.speed_frames} --speed-batches {a.speed_batches} "
+             f"--speed-batches-r50 {a.speed_batches_r50} --reps {a.reps} --threads {a.threads}`", "",
+             f"Frames: {len(images)} of {source} (640x480). Machine: {res['machine']}; shared with other jobs, 1-min load "
+             f"average {', '.join(str(x) for x in res['load_average_1min'])} during the run, so frames per CPU-second "
+             "(one torch thread) is the figure to compare; wall-clock frames/s beside it. Every rate is the fastest of "
+             "the repeats. No GPU was available: the GPU figures of issue 24 are not measured here.", "",
+             "ResNet50-FPN runs with random weights (no COCO weights can be downloaded here), so its detections are "
+             "100 low-score boxes per frame and its agreement figure says nothing about accuracy; the agreement of "
+             "bf16 with fp32 is measured on the trained compact detector (fraction of the fp32 detections scoring "
+             ">= 0.3 that bf16 + channels_last also returns with the same label at box IoU >= 0.9).", ""]
+    for d in res["detect"]:
+        lines += [f"## {d['arch']} ({d['weights']})", "",
+                  f"bf16 + channels_last vs fp32 at each one's best batch: x{d['speedup_bf16_cl_vs_fp32_cpu']} per CPU-second "
+                  f"(x{d['speedup_bf16_cl_vs_fp32_wall']} wall; this CPU has native bf16: {d['cpu_native_bf16']}); "
+                  f"fp32 + channels_last vs fp32: x{d['speedup_fp32_cl_vs_fp32_cpu']}; best batch {d['best_batch']}; agreement "
+                  f"with fp32: bf16 + channels_last {100 * d['agreement_bf16_vs_fp32']:.1f} % (max score diff {d['max_score_diff']}), "
+                  f"fp32 + channels_last {100 * d['agreement_fp32_channels_last_vs_fp32']:.1f} %.", "",
+                  "| config | batch | model input (min, max side) | frames/s | frames/CPU-s | detections |", "|---|---:|---|---:|---:|---:|"]
+        for r in d["rows"]:
+            lines.append(f"| {r['config']} | {r['batch']} | {r['input_size']} | {r['frames_per_s']} | {r['frames_per_cpu_s']} | {r['detections']} |")
+        lines.append("")
+    (out / "bench_detector_speed.md").write_text("\n".join(lines))
+    print("\n".join(lines))
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--data", required=True, help="dataset with ground truth (instance ids)")
+    ap.add_argument("--data", help="dataset with ground truth (instance ids); needed without --speed")
+    ap.add_argument("--speed", action="store_true", help="only the 640x480 detect speed benchmark (part 3)")
+    ap.add_argument("--speed-archs", default="compact,r50")
+    ap.add_argument("--speed-frames", type=int, default=4)
+    ap.add_argument("--speed-batches", default="1,2,4", help="batch sizes of the compact detector")
+    ap.add_argument("--speed-batches-r50", default="1,2", help="batch sizes of ResNet50-FPN")
     ap.add_argument("--weights", default=None, help="compact checkpoint (detect accuracy is meaningful only with trained weights)")
     ap.add_argument("--archs", default="compact", help="architectures for the fine-tuning benchmark, comma-separated")
     ap.add_argument("--detect-archs", default="compact", help="architectures for the detect benchmark (only compact uses --weights)")
@@ -194,6 +289,11 @@ def main() -> None:
     ap.add_argument("--out", default=str(ROOT / "benchmarks" / "results"))
     a = ap.parse_args()
     torch.set_num_threads(a.threads)
+    if a.speed:
+        speed_main(a)
+        return
+    if not a.data:
+        ap.error("--data is required (or pass --speed)")
     ds = Dataset(a.data)
     res = {"machine": {"python": platform.python_version(), "torch": torch.__version__, "threads": a.threads,
                        "cpu_native_bf16": cpu_has_native_bf16(), "processor": platform.processor() or platform.machine()},
@@ -211,7 +311,7 @@ def main() -> None:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_detector.json").write_text(json.dumps(res, indent=2) + "\n")
-    lines = ["# Detector benchmarks", "", f"Command: `python benchmarks/bench_detector.py --data {a.data}"
+    lines = ["# Detector benchmarks", "", f"Command: `python -m benchmarks.bench_detector --data {a.data}"
              f"{' --weights ' + a.weights if a.weights else ''} --archs {a.archs} --detect-archs {a.detect_archs} "
              f"--steps {a.steps} --reps {a.reps} --threads {a.threads}`", "",
              "Every rate is the fastest of the repeats (other processes share this machine's 2 cores).", "",

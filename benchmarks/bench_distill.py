@@ -12,7 +12,7 @@ and the fastest of ``--reps`` repeats counts (other processes share this machine
 
 Usage::
 
-    python benchmarks/bench_distill.py --data DATASET --labels DATASET/labels/reconciliation.json \\
+    python -m benchmarks.bench_distill --data DATASET --labels DATASET/labels/reconciliation.json \\
         --weights data_samples/detector/compact_source.pt
 
 e.g. a Table I row dataset (``benchmarks/results/table1/rows/look-around/seed0/data/shifted-300``).
@@ -25,20 +25,16 @@ import argparse
 import dataclasses
 import json
 import platform
-import sys
 from pathlib import Path
 
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from bench_detector import timed_step  # noqa: E402
-from lookaround_cli.detection.checkpoint import build_from_weights, load_weights  # noqa: E402
-from lookaround_cli.detection.config import LossConfig  # noqa: E402
-from lookaround_cli.detection.distill import Teacher  # noqa: E402
-from lookaround_cli.detection.sampler import InstanceGroupBatchSampler  # noqa: E402
-from lookaround_cli.detection.train_data import LabelledFrames, LabelSource, collate  # noqa: E402
+from benchmarks.common import ROOT, timed_step
+from lookaround_cli.detection.checkpoint import build_from_weights, load_weights
+from lookaround_cli.detection.config import LossConfig
+from lookaround_cli.detection.distill import Teacher
+from lookaround_cli.detection.sampler import InstanceGroupBatchSampler
+from lookaround_cli.detection.train_data import LabelledFrames, LabelSource, collate
 
 
 def main() -> None:
@@ -99,7 +95,7 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     (out / "bench_distill.json").write_text(json.dumps(res, indent=2) + "\n")
     lines = ["# Fine-tuning step cost of ignore regions and background distillation", "",
-             f"Command: `python benchmarks/bench_distill.py --data {a.data} --labels {a.labels} --weights {a.weights} "
+             f"Command: `python -m benchmarks.bench_distill --data {a.data} --labels {a.labels} --weights {a.weights} "
              f"--steps {a.steps} --reps {a.reps} --threads {a.threads}`", "",
              f"Compact detector, micro-batch {a.micro_batch}, {len(batches)} micro-batches of pseudo-labels "
              f"({data.report.annotations} labels and {data.report.ignore_regions} ignore regions in the file); the fastest "

@@ -5,7 +5,7 @@ For every family (and for the source family with one group of target factors swa
 unseen scenes (seeds 400, 401), ``--views`` random viewpoints each at 320x240; box mAP@50 of
 ``data_samples/detector/compact_source.pt`` on the pooled views.
 
-Run: ``.venv/bin/python benchmarks/bench_domain_gap.py [--views 40]``.
+Run: ``.venv/bin/python -m benchmarks.bench_domain_gap [--views 40]``.
 Writes ``benchmarks/results/domain_gap.json`` and ``benchmarks/results/domain_gap.md``.
 """
 
@@ -14,21 +14,19 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from benchmarks.common import ROOT
 
-from lookaround_cli.bench.table1 import evaluate_on  # noqa: E402
-from lookaround_cli.sim import styles as S  # noqa: E402
-from lookaround_cli.sim.generator import generate_apartment  # noqa: E402
-from lookaround_cli.sim.recorder import write_testset  # noqa: E402
-from lookaround_cli.sim.simulator import SimConfig  # noqa: E402
+from lookaround_cli.bench.table1 import evaluate_on
+from lookaround_cli.sim import styles as S
+from lookaround_cli.sim.generator import generate_apartment
+from lookaround_cli.sim.recorder import write_testset
+from lookaround_cli.sim.simulator import SimConfig
 
 
 def variants() -> dict[str, S.Style]:
@@ -79,7 +77,7 @@ def main() -> None:
     lines = ["# Domain gap of the off-the-shelf detector", "",
              f"`compact_source.pt` (trained on source-style scenes only), box mAP@50 (%) on {args.views} random views in each "
              f"of {len(seeds)} unseen scenes (seeds {', '.join(map(str, seeds))}) per family, 320x240. "
-             f"`python benchmarks/bench_domain_gap.py --views {args.views} --seeds {args.seeds}"
+             f"`python -m benchmarks.bench_domain_gap --views {args.views} --seeds {args.seeds}"
              + (f" --tag {args.tag}" if args.tag else "") + "`.", "",
              "| family | mAP@50 | kept of source | per scene | mAP@[.5:.95] | GT boxes |", "|---|---:|---:|---|---:|---:|"]
     for r in rows:

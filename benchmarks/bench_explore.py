@@ -17,7 +17,7 @@ workloads: ``random`` (random start poses and goals: few exact revisits, the cac
 and ``repeat`` (every episode starts at the same pose with the same goal sequence, as when several
 runs explore the same place: from the second episode on, every view is a revisit).
 
-Run: ``.venv/bin/python benchmarks/bench_explore.py [--episodes 3] [--compact-episodes 2]``
+Run: ``.venv/bin/python -m benchmarks.bench_explore [--episodes 3] [--compact-episodes 2]``
 Writes ``benchmarks/results/explore.json`` and ``benchmarks/results/explore.md``.
 """
 
@@ -30,18 +30,16 @@ import platform
 import sys
 import time
 from dataclasses import replace
-from pathlib import Path
 
 import numpy as np
 import torch
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from benchmarks.common import ROOT
 
-from lookaround_cli.policy.config import DetectorConfig, ExplorerConfig, SensorConfig  # noqa: E402
-from lookaround_cli.policy.detectors import CheckpointDetections  # noqa: E402
-from lookaround_cli.policy.env import ExploreEnv  # noqa: E402
-from lookaround_cli.policy.scenes import parse_scenes  # noqa: E402
+from lookaround_cli.policy.config import DetectorConfig, ExplorerConfig, SensorConfig
+from lookaround_cli.policy.detectors import CheckpointDetections
+from lookaround_cli.policy.env import ExploreEnv
+from lookaround_cli.policy.scenes import parse_scenes
 
 CHECKPOINT = ROOT / "data_samples" / "detector" / "compact_source.pt"
 
@@ -117,12 +115,12 @@ def main() -> None:
     out = {"benchmark": "explore env steps/s", "scene": args.scene, "sensor": "128x96", "replan_every": 3,
            "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(), "torch_threads": 1,
                        "note": "2 cores shared with other jobs: absolute numbers are noisy, ratios less so"},
-           "command": "python benchmarks/bench_explore.py " + " ".join(sys.argv[1:]), "results": rows}
+           "command": "python -m benchmarks.bench_explore " + " ".join(sys.argv[1:]), "results": rows}
     res = ROOT / "benchmarks" / "results"
     res.mkdir(parents=True, exist_ok=True)
     (res / "explore.json").write_text(json.dumps(out, indent=2) + "\n")
     lines = ["# Look Around environment throughput", "", f"Scene `{args.scene}`, 128x96 frames, random goals, 300-step episodes, "
-             "one thread, same seeds for every row. `python benchmarks/bench_explore.py`.", "",
+             "one thread, same seeds for every row. `python -m benchmarks.bench_explore`.", "",
              "| workload | detector | cache | episodes | steps/s | goals/s | detector runs / frames | cache hit rate | sensor s | detector s | maps s (incl. detector) | plan s |",
              "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
     for r in rows:

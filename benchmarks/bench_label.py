@@ -13,15 +13,21 @@ Timed, best of ``--repeats``:
 - ``instances``: components, co-detection merge, render preparation (once per map);
 - ``project``: :func:`project_frame` + COCO annotations (RLE) for every frame;
 - ``label step``: :func:`run_label` on a dataset of those frames with an in-memory detection
-  source: depth decoding (twice), map, instances, projection, annotations and the COCO file
-  written (target: >= 20 frames/s at 640x480); once without and once with the artefacts.
+  source: depth decoding (once; decoded depth is cached between the passes), map, instances, the
+  view-support pass, projection, annotations and the COCO file written (target: >= 50 frames/s at
+  640x480); once without and once with the artefacts (target: artefacts at most halve the rate).
+
+Targets (issue 24): the whole step >= 50 frames/s at 640x480, the projection >= 20x the KD-tree
+baseline at a pixel agreement >= 0.99, artefacts no more than halving the rate. Every ratio is
+taken within one run (the machine is shared); frames/s from process CPU time are reported beside
+wall-clock ones.
 
 Baseline, the reference code's approach on the same input: a per-point Python dict for the map
 (``DictMap`` of ``bench_voxel_map.py``), and for the projection a KD-tree over the instances'
 voxel centres queried with every back-projected pixel (nearest voxel within one voxel size
 gives the pixel's instance), then one mask, box and RLE per instance.
 
-Run: ``.venv/bin/python benchmarks/bench_label.py [--frames 60] [--baseline-frames 4]``
+Run: ``.venv/bin/python -m benchmarks.bench_label [--frames 60] [--baseline-frames 4]``
 Writes ``benchmarks/results/label.json`` and ``benchmarks/results/label.md``.
 """
 
@@ -32,30 +38,25 @@ import json
 import os
 import platform
 import shutil
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "benchmarks"))
+from benchmarks.common import ROOT, DictMap, downsample, load_frames
 
-from bench_voxel_map import DictMap, downsample, load_frames  # noqa: E402
-
-from lookaround_cli.geometry.camera import Intrinsics  # noqa: E402
-from lookaround_cli.io import coco as coco_io  # noqa: E402
-from lookaround_cli.io.dataset import DatasetWriter  # noqa: E402
-from lookaround_cli.labeling import LabelConfig, RenderSet, project_frame, run_label  # noqa: E402
-from lookaround_cli.labeling.annotate import projection_annotations  # noqa: E402
-from lookaround_cli.labeling.consolidate import CoDetections, codetection_groups, merge_instances  # noqa: E402
-from lookaround_cli.mapping.config import MapConfig  # noqa: E402
-from lookaround_cli.mapping.detections import FrameDetections, boxes_from_masks  # noqa: E402
-from lookaround_cli.mapping.instances import extract_instances  # noqa: E402
-from lookaround_cli.mapping.noise import depth_segments  # noqa: E402
-from lookaround_cli.mapping.voxel_map import SemanticVoxelMap  # noqa: E402
+from lookaround_cli.geometry.camera import Intrinsics
+from lookaround_cli.io import coco as coco_io
+from lookaround_cli.io.dataset import DatasetWriter
+from lookaround_cli.labeling import LabelConfig, RenderSet, project_frame, run_label
+from lookaround_cli.labeling.annotate import projection_annotations
+from lookaround_cli.labeling.consolidate import CoDetections, codetection_groups, merge_instances
+from lookaround_cli.mapping.config import MapConfig
+from lookaround_cli.mapping.detections import FrameDetections, boxes_from_masks
+from lookaround_cli.mapping.instances import extract_instances
+from lookaround_cli.mapping.noise import depth_segments
+from lookaround_cli.mapping.voxel_map import SemanticVoxelMap
 
 K = 6
 CLASSES = ("couch", "potted plant", "bed", "toilet", "tv", "dining table")
@@ -180,7 +181,7 @@ def bench_resolution(name: str, frames: list, args) -> dict:
     with DatasetWriter(root, rgb_format="jpg") as w:
         intr0 = frames[0][1]
         cam = w.add_camera("cam", intr0)
-        for k, (d, intr, T, _) in enumerate(frames):
+        for k, (d, _intr, T, _) in enumerate(frames):
             gray = np.clip(d * 40, 0, 255).astype(np.uint8)
             w.add_frame(rgb=np.repeat(gray[..., None], 3, axis=2), depth_m=d, T_world_cam=T, stamp_ns=k * 33_000_000,
                         camera=cam, episode="bench")
@@ -194,20 +195,20 @@ def bench_resolution(name: str, frames: list, args) -> dict:
                            args.repeats, "step_nosup")
     # Baseline on the first frames.
     b = frames[: args.baseline_frames]
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     dm = DictMap(mcfg)
     for fr in b:
         dm.add_frame(*fr)
-    t_bmap = (time.perf_counter() - t0) / len(b)
+    t_bmap, c_bmap = (time.perf_counter() - t0) / len(b), (time.process_time() - c0) / len(b)
     inst = state["inst"]
     t0 = time.perf_counter()
     tree = cKDTree(inst.voxel_centres())
     vi = inst.voxel_instance()
     t_tree = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     base_labels = [kdtree_projection(tree, vi, d, intr, T, inst.voxel_size, cfg.min_area_px(intr.height, intr.width))
                    for d, intr, T, _ in b]
-    t_bproj = (time.perf_counter() - t0) / len(b)
+    t_bproj, c_bproj = (time.perf_counter() - t0) / len(b), (time.process_time() - c0) / len(b)
     # Agreement of the two projections (pixels labelled with the same instance / labelled by either).
     agree = []
     for (d, intr, T, _), bl in zip(b, base_labels):
@@ -226,6 +227,8 @@ def bench_resolution(name: str, frames: list, args) -> dict:
         "map_update_fps": n / t_map, "codetection_fps": n / t_codet, "instances_ms": 1000 * t_inst,
         "project_fps": n / t_proj, "map_plus_project_fps": 1.0 / ours_pf,
         "label_step_fps": n / t_step, "label_step_with_artefacts_fps": n / t_step_art,
+        "artefacts_rate_ratio": t_step / t_step_art,
+        "label_step_projections": res.summary.timing.get("projections"),
         "label_step_without_view_support_fps": n / t_step_nosup,
         "instances_dropped_by_view_support": next((x for x in res.summary.notes if x.startswith("view support")), None),
         "label_step_breakdown_s": res.summary.timing,
@@ -236,6 +239,10 @@ def bench_resolution(name: str, frames: list, args) -> dict:
         "cpu_time_fps": {"map_update": n / CPU_TIMES["map"], "codetection": n / CPU_TIMES["codet"],
                          "project": n / CPU_TIMES["proj"], "map_plus_project": n / (CPU_TIMES["map"] + CPU_TIMES["proj"]),
                          "label_step": n / CPU_TIMES["step"], "label_step_with_artefacts": n / CPU_TIMES["step_art"]},
+        "cpu_time_ratios": {"speedup_project_vs_kdtree": c_bproj / (CPU_TIMES["proj"] / n),
+                            "speedup_map_vs_dict": c_bmap / (CPU_TIMES["map"] / n),
+                            "speedup_map_plus_project_vs_baseline": (c_bmap + c_bproj) / ((CPU_TIMES["map"] + CPU_TIMES["proj"]) / n),
+                            "rate_with_artefacts_over_without": CPU_TIMES["step"] / CPU_TIMES["step_art"]},
         "load_average_1min": os.getloadavg()[0],
     }
     print(f"{name}: map {r['map_update_fps']:.1f} fps, co-detection {r['codetection_fps']:.1f} fps, instances "
@@ -249,20 +256,21 @@ def bench_resolution(name: str, frames: list, args) -> dict:
 
 def write_md(results: dict, path: Path) -> None:
     lines = [f"# Label step benchmark ({results['source']}, {results['frames']} frames, K = {K})", "",
-             "Command: `.venv/bin/python benchmarks/bench_label.py`", "",
+             "Command: `.venv/bin/python -m benchmarks.bench_label`", "",
              f"Machine: {results['machine']['cpus']} CPUs (shared), Python {results['machine']['python']}, numpy {results['machine']['numpy']}.",
              "", "| | 320x240 | 640x480 | target (640x480) |", "|---|---|---|---|"]
     r = results["resolutions"]
     rows = [("map update (frames/s)", "map_update_fps", ">= 50"), ("co-detection sampling (frames/s)", "codetection_fps", ""),
             ("instances + merge + render prep (ms, once)", "instances_ms", ""), ("projection + annotations (frames/s)", "project_fps", ""),
             ("map + projection (frames/s)", "map_plus_project_fps", ""),
-            ("whole label step, run_label (frames/s)", "label_step_fps", ">= 20"),
+            ("whole label step, run_label (frames/s)", "label_step_fps", ">= 50"),
             ("whole label step with artefacts (frames/s)", "label_step_with_artefacts_fps", ""),
+            ("rate with artefacts / without", "artefacts_rate_ratio", ">= 0.5"),
             ("whole label step without view support (frames/s)", "label_step_without_view_support_fps", ""),
             ("baseline map + projection (frames/s)", "baseline_map_plus_project_fps", ""),
             ("speed-up map + projection vs baseline", "speedup_map_plus_project", ""),
-            ("speed-up map vs per-point Python dict", "speedup_map", ""), ("speed-up projection vs KD-tree", "speedup_project", ""),
-            ("projection pixel agreement with baseline", "projection_pixel_agreement_with_baseline", ""),
+            ("speed-up map vs per-point Python dict", "speedup_map", ""), ("speed-up projection vs KD-tree", "speedup_project", ">= 20"),
+            ("projection pixel agreement with baseline", "projection_pixel_agreement_with_baseline", ">= 0.99"),
             ("detections / voxels / instances", None, "")]
     for title, key, target in rows:
         if key == "cpu":
@@ -270,19 +278,32 @@ def write_md(results: dict, path: Path) -> None:
         if key is None:
             vals = [f"{r[k]['detections_per_frame']:.1f} / {r[k]['voxels']} / {r[k]['instances']}" for k in ("320x240", "640x480")]
         else:
-            vals = [f"{r[k][key]:.3f}" if "agreement" in key else f"{r[k][key]:.1f}" for k in ("320x240", "640x480")]
+            vals = [f"{r[k][key]:.3f}" if "agreement" in key else f"{r[k][key]:.2f}" if "ratio" in key
+                    else f"{r[k][key]:.1f}" for k in ("320x240", "640x480")]
         lines.append(f"| {title} | {vals[0]} | {vals[1]} | {target} |")
     lines += ["", "Frames/s from process CPU time (the machine's 2 cores are shared with other jobs; wall-clock "
               "numbers above suffer from that, CPU time does not count waiting for a core):", "",
               "| | 320x240 | 640x480 |", "|---|---|---|"]
     for k in r["640x480"]["cpu_time_fps"]:
         lines.append(f"| {k.replace('_', ' ')} | {r['320x240']['cpu_time_fps'][k]:.1f} | {r['640x480']['cpu_time_fps'][k]:.1f} |")
-    lines.append(f"\nLoad average during the run: {r['320x240']['load_average_1min']:.1f} / {r['640x480']['load_average_1min']:.1f}.")
+    lines += ["", "Ratios from process CPU time (each measured in this run; the targets are on these):", "",
+              "| | 320x240 | 640x480 | target (640x480) |", "|---|---|---|---|"]
+    targets = {"speedup_project_vs_kdtree": ">= 20", "rate_with_artefacts_over_without": ">= 0.5"}
+    for k in r["640x480"]["cpu_time_ratios"]:
+        lines.append(f"| {k.replace('_', ' ')} | {r['320x240']['cpu_time_ratios'][k]:.2f} | {r['640x480']['cpu_time_ratios'][k]:.2f} | "
+                     f"{targets.get(k, '')} |")
+    lines.append(f"\nLoad average during the run: {r['320x240']['load_average_1min']:.1f} / {r['640x480']['load_average_1min']:.1f} "
+                 "(1 min, at the end of each resolution); the machine was shared with other engineers' jobs.")
     lines += ["", "The whole label step includes decoding every depth PNG (once: decoded depth stays in memory between the "
               "map pass and the projection pass, up to `depth_cache_mb`), the co-detection merge and writing the COCO JSON. "
               "The detections (depth segments of the whole view) cover about 95 % of every frame, a worst case for the "
               "projection, whose cost grows with the pixels covered by instances. The baseline is a per-point Python dict "
-              "map plus a KD-tree projection (see the script's docstring).", ""]
+              "map plus a KD-tree projection (see the script's docstring).", "",
+              f"Frames projected by the 640x480 label step: {r['640x480']['label_step_projections']:.0f} for "
+              f"{r['640x480']['frames']} frames ({r['640x480']['instances_dropped_by_view_support']}): a frame is projected "
+              "again after the view-support pass when a dropped instance touched it (a splat in the image or a membership "
+              "pixel), here every frame. Where the time goes and how far from the 50 frames/s target this is: "
+              "`docs/benchmarks.md`.", ""]
     path.write_text("\n".join(lines))
 
 

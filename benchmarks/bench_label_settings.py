@@ -12,11 +12,11 @@ nor its test scenes; the same variants are then reported on the main table's exp
 
 Run (after the Table I runs that made the datasets)::
 
-    .venv/bin/python benchmarks/bench_label_settings.py --rows benchmarks/results/table1_more_frames/rows \\
+    .venv/bin/python -m benchmarks.bench_label_settings --rows benchmarks/results/table1_more_frames/rows \\
         --scenes shifted-302 shifted-303 --row-names random-goals look-around --tag validation
-    .venv/bin/python benchmarks/bench_label_settings.py --rows benchmarks/results/table1_strict_support/rows \\
+    .venv/bin/python -m benchmarks.bench_label_settings --rows benchmarks/results/table1_strict_support/rows \\
         --scenes shifted-300 shifted-301 --row-names random-goals frontier look-around --tag table1
-    .venv/bin/python benchmarks/bench_label_settings.py --rows benchmarks/results/table1_long_detector_seeds/rows \\
+    .venv/bin/python -m benchmarks.bench_label_settings --rows benchmarks/results/table1_long_detector_seeds/rows \\
         --scenes shifted-300 shifted-301 shifted-304 shifted-305 shifted-306 shifted-307 --seed 0 \\
         --tag long_detector_seed0 --variants "merge, support 0.2" "merge, support 0.2, mean class rule" \\
         "merge, support 0.2, label score 0.7"
@@ -30,19 +30,17 @@ import argparse
 import json
 import os
 import platform
-import sys
 import tempfile
 import time
 from pathlib import Path
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from lookaround_cli import __version__  # noqa: E402
-from lookaround_cli.errors import InputError  # noqa: E402
-from lookaround_cli.evaluation.label_quality import label_quality  # noqa: E402
-from lookaround_cli.labeling.config import LabelConfig  # noqa: E402
-from lookaround_cli.labeling.pipeline import run_label  # noqa: E402
+from lookaround_cli import __version__
+from lookaround_cli.errors import InputError
+from lookaround_cli.evaluation.label_quality import label_quality
+from lookaround_cli.labeling.config import LabelConfig
+from lookaround_cli.labeling.pipeline import run_label
 
 #: name -> LabelConfig keys over the defaults.
 VARIANTS: dict[str, dict] = {
@@ -128,7 +126,7 @@ def main() -> None:
     lines = [f"# Map-label precision / recall under label settings ({args.tag})", "",
              f"Datasets: {', '.join(args.row_names)} (seed {args.seed}) x {', '.join(args.scenes)} of `{args.rows}`. "
              "Class-aware, IoU 0.5, against the ground truth of the same frames; pooled over the datasets. "
-             "`python benchmarks/bench_label_settings.py` (its docstring gives the commands).", "",
+             "`python -m benchmarks.bench_label_settings` (its docstring gives the commands).", "",
              "| variant | precision | recall | labels | " + " | ".join(f"{k} P / R" for k in keys) + " |",
              "|---|---:|---:|---:|" + "---:|" * len(keys)]
     for name, r in results.items():

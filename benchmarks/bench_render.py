@@ -7,7 +7,13 @@ apartments, ``threads=0`` = all cores):
 - ``depth+labels``: the renderer without shading (depth, instance and class ids);
 - ``shaded``: + colour (Lambert + ambient + window light, procedural textures, tone mapping);
 - ``shaded+shadows``: + one shadow ray per pixel towards the room's lamp;
-- ``observation``: a full simulator observation (the scene style's shading and sensor noise).
+- ``observation``: a full simulator observation (the scene style's shading and sensor noise);
+- ``observation+turn``: the same one frame after a 30 degree turn (the ``viewdep`` styles' motion
+  blur; identical to ``observation`` for the other styles, which have no shutter time).
+
+The ``viewdep-source`` / ``viewdep-target`` scenes (the view-dependent family: gloss and mirror
+reflections, auto-exposure, white balance, glare, motion blur) run in the same pass as the old
+styles, so their ratio to ``source`` is measured under the same load.
 
 Baseline: a plain numpy ray tracer that tests every pixel's ray against every triangle
 (Moller-Trumbore, vectorised over triangles, the straightforward way without an acceleration
@@ -20,7 +26,7 @@ time); the exponent ``b`` of ``time ~ triangles^b`` shows the growth is sub-line
 Each figure is the best of ``--repeats`` passes over the viewpoints (other jobs on a shared
 machine only ever slow a pass down); the median pass is reported too.
 
-Run: ``.venv/bin/python benchmarks/bench_render.py [--frames 40] [--repeats 5]``
+Run: ``.venv/bin/python -m benchmarks.bench_render [--frames 40] [--repeats 5]``
 Writes ``benchmarks/results/render.json`` and ``benchmarks/results/render.md``.
 """
 
@@ -31,20 +37,18 @@ import json
 import math
 import os
 import platform
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from benchmarks.common import ROOT
 
-from lookaround_cli.geometry.camera import Intrinsics  # noqa: E402
-from lookaround_cli.sim.generator import generate_apartment  # noqa: E402
-from lookaround_cli.sim.renderer import RenderConfig, Renderer, camera_rays, rotate_rays  # noqa: E402
-from lookaround_cli.sim.scene import Scene  # noqa: E402
-from lookaround_cli.sim.simulator import SimConfig, Simulator  # noqa: E402
+from lookaround_cli.geometry.camera import Intrinsics
+from lookaround_cli.sim.generator import generate_apartment
+from lookaround_cli.sim.renderer import RenderConfig, Renderer, camera_rays, rotate_rays
+from lookaround_cli.sim.scene import Scene
+from lookaround_cli.sim.simulator import SimConfig, Simulator
 
 
 def cpu_model() -> str:
@@ -78,6 +82,14 @@ def timed(fn, poses: list[np.ndarray], repeats: int) -> dict:
         cpu.append((time.process_time() - c) / len(poses))
     return {"fps_best": round(max(fps), 1), "fps_median": round(float(np.median(fps)), 1),
             "ms_best": round(1000.0 / max(fps), 2), "cpu_ms": round(1000.0 * min(cpu), 2)}
+
+
+def _turn(deg: float) -> np.ndarray:
+    """(4, 4) rotation about the optical y axis (a turn of the robot) by ``deg`` degrees."""
+    a = math.radians(deg)
+    T = np.eye(4)
+    T[0, 0], T[0, 2], T[2, 0], T[2, 2] = math.cos(a), math.sin(a), -math.sin(a), math.cos(a)
+    return T
 
 
 def numpy_trace(V: np.ndarray, F: np.ndarray, origin: np.ndarray, dirs: np.ndarray, chunk: int = 64) -> tuple[np.ndarray, np.ndarray]:
@@ -155,6 +167,8 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--baseline-frames", type=int, default=2)
     ap.add_argument("--levels", type=int, default=3, help="subdivision levels for the scaling test")
+    ap.add_argument("--styles", default="source:1,target:3,viewdep-source:1,viewdep-target:3",
+                    help="comma-separated STYLE:SEED scenes to time")
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results")
     args = ap.parse_args()
     import open3d as o3d
@@ -162,7 +176,7 @@ def main() -> None:
     info = {"cpu": cpu_model(), "cores": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
             "open3d": o3d.__version__, "load_average_before": os.getloadavg()}
     results: dict = {"machine": info, "image": "320x240", "frames": args.frames, "repeats": args.repeats, "scenes": {}}
-    for style, seed in (("source", 1), ("target", 3)):
+    for style, seed in ((a, int(b)) for a, b in (x.split(":") for x in args.styles.split(","))):
         scene = generate_apartment(seed, style)
         sim = Simulator(scene, SimConfig(width=320, height=240, seed=0))
         poses = viewpoints(scene, sim, args.frames, seed)
@@ -183,6 +197,7 @@ def main() -> None:
             "shaded": lambda T, r=r, intr=intr: r.render(T, intr, shading=True, shadows=False),
             "shaded+shadows": lambda T, r=r, intr=intr: r.render(T, intr, shading=True, shadows=True),
             "observation": lambda T, sim=sim: sim.render_at(T),
+            "observation+turn": lambda T, sim=sim: sim.render_at(T, prev_T_world_cam=T @ _turn(30.0)),
         }
         res = {"triangles": int(len(scene.triangles)), "style_shadows": scene.lighting.shadows,
                "hfov_deg": sim.hfov_deg, "modes": {}}
@@ -193,7 +208,7 @@ def main() -> None:
         # wall-clock terms), the numpy shading on one.
         cast_cpu = res["modes"]["raycast"]["cpu_ms"]
         res["idle_estimate_fps"] = {k: round(1000.0 / (cast_cpu / 2 + max(res["modes"][k]["cpu_ms"] - cast_cpu, 0.0)), 1)
-                                    for k in ("raycast", "depth+labels", "shaded", "observation")}
+                                    for k in ("raycast", "depth+labels", "shaded", "observation", "observation+turn")}
         if style == "source":
             small = Intrinsics.from_hfov(math.radians(sim.hfov_deg), 40, 30)
             res["numpy_baseline"] = numpy_baseline(scene, poses, small, args.baseline_frames)
@@ -223,15 +238,27 @@ def main() -> None:
 def markdown(r: dict) -> str:
     m = r["machine"]
     lines = ["# Simulator rendering benchmark", "",
-             f"`{' '.join(['.venv/bin/python', 'benchmarks/bench_render.py', '--frames', str(r['frames']), '--repeats', str(r['repeats'])])}`", "",
+             f"`{' '.join(['.venv/bin/python', '-m', 'benchmarks.bench_render', '--frames', str(r['frames']), '--repeats', str(r['repeats'])])}`", "",
              f"Machine: {m['cpu']}, {m['cores']} cores (shared with other jobs; load average {m['load_average_before'][0]:.2f} before, "
              f"{m['load_average_after'][0]:.2f} after), numpy {m['numpy']}, open3d {m['open3d']}. Image {r['image']}, "
              f"{r['frames']} random viewpoints per scene, best of {r['repeats']} passes (median pass in brackets).", "",
-             "| scene | triangles | raycast | depth+labels | shaded | shaded+shadows | observation (style shading + noise) |",
-             "|---|---|---|---|---|---|---|"]
+             "| scene | triangles | raycast | depth+labels | shaded | shaded+shadows | observation (style shading + noise) | observation after a turn |",
+             "|---|---|---|---|---|---|---|---|"]
     for name, s in r["scenes"].items():
-        cells = [f"{s['modes'][k]['fps_best']} fps ({s['modes'][k]['fps_median']})" for k in ("raycast", "depth+labels", "shaded", "shaded+shadows", "observation")]
+        cells = [f"{s['modes'][k]['fps_best']} fps ({s['modes'][k]['fps_median']})" if k in s["modes"] else "-"
+                 for k in ("raycast", "depth+labels", "shaded", "shaded+shadows", "observation", "observation+turn")]
         lines.append(f"| {name} | {s['triangles']} | " + " | ".join(cells) + " |")
+    base = r["scenes"].get("source-seed1")
+    vd = [n for n in r["scenes"] if n.startswith("viewdep")]
+    if base and vd:
+        lines += ["", "The view-dependent family against `source` in the same run: the two-idle-core rate from CPU time "
+                  "(and its ratio to `source`), then the wall-clock best pass on this shared machine (and its ratio):", "",
+                  "| scene | shaded | observation | observation after a turn |", "|---|---|---|---|"]
+        for n in vd:
+            m, e, be = r["scenes"][n]["modes"], r["scenes"][n]["idle_estimate_fps"], base["idle_estimate_fps"]
+            lines.append(f"| {n} | " + " | ".join(
+                f"{e[k]} fps idle ({e[k] / be[k]:.2f}x); {m[k]['fps_best']} fps wall ({m[k]['fps_best'] / base['modes'][k]['fps_best']:.2f}x)"
+                for k in ("shaded", "observation", "observation+turn")) + " |")
     lines += ["", "CPU time per frame (all threads) and the rate two otherwise idle cores would give (ray cast on both "
               "cores, numpy on one): the measure that does not depend on what else runs on a shared machine.", "",
               "| scene | raycast | depth+labels | shaded | observation |", "|---|---|---|---|---|"]

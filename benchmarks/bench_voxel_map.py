@@ -13,7 +13,7 @@ voxel accumulation:
 - ``kdtree``: a scipy cKDTree over the existing voxel centres, rebuilt every frame, matches the
   frame's voxels; the accumulation is again a Python loop over points.
 
-Run: ``.venv/bin/python benchmarks/bench_voxel_map.py [--frames 60] [--baseline-frames 4]``
+Run: ``.venv/bin/python -m benchmarks.bench_voxel_map [--frames 60] [--baseline-frames 4]``
 Writes ``benchmarks/results/voxel_map.json``.
 """
 
@@ -21,29 +21,20 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
-import sys
 import time
 from pathlib import Path
 
-import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+from benchmarks.common import ROOT, K, DictMap, downsample, load_frames
 
-from lookaround_cli.geometry.camera import Intrinsics  # noqa: E402
-from lookaround_cli.mapping.config import MapConfig  # noqa: E402
-from lookaround_cli.mapping.detections import FrameDetections  # noqa: E402
-from lookaround_cli.mapping.noise import BoxScene, depth_segments, look_at  # noqa: E402
-from lookaround_cli.mapping.voxel_map import SemanticVoxelMap, mask_points, world_points  # noqa: E402
-
-K = 6
-DATA = ROOT.parent / "shared" / "data" / "open3d_livingroom"
-
+from lookaround_cli.mapping.config import MapConfig
+from lookaround_cli.mapping.detections import FrameDetections
+from lookaround_cli.mapping.noise import depth_segments
+from lookaround_cli.mapping.voxel_map import SemanticVoxelMap, mask_points, world_points
 
 def _segment_detections(depth: np.ndarray, rng: np.random.Generator) -> FrameDetections:
     seg = depth_segments(depth, min_area=depth.size // 600, max_segments=20)
@@ -53,60 +44,6 @@ def _segment_detections(depth: np.ndarray, rng: np.random.Generator) -> FrameDet
     probs /= probs.sum(axis=1, keepdims=True)
     labels = probs[:, 1:].argmax(axis=1) + 1
     return FrameDetections(masks, probs, probs[np.arange(ids.size), labels], labels)
-
-
-def load_frames(n: int) -> tuple[str, list[tuple[np.ndarray, Intrinsics, np.ndarray]]]:
-    """(source, [(depth 640x480, intrinsics, T_world_cam)])."""
-    log = DATA / "test_scene" / "trajectory.log"
-    if log.is_file():
-        poses = np.array(log.read_text().split(), float).reshape(-1, 19)[:, 3:].reshape(-1, 4, 4)
-        intr = Intrinsics(525.0, 525.0, 319.5, 239.5, 640, 480)
-        out = []
-        for i in range(min(n, len(poses))):
-            raw = cv2.imread(str(DATA / "depth" / f"{i:05d}.png"), cv2.IMREAD_UNCHANGED)
-            out.append((raw.astype(np.float32) / 1000.0, intr, poses[i]))
-        return "open3d_livingroom", out
-    scene = BoxScene(np.array([[1.0, 0.5, 0], [-1.6, 0.4, 0], [-0.5, -1.7, 0]]) + 0.013,
-                     np.array([[1.8, 1.2, 0.5], [-0.9, 1.4, 0.8], [0.4, -1.2, 1.0]]) + 0.013, [1, 2, 3])
-    intr = Intrinsics(525.0, 525.0, 319.5, 239.5, 640, 480)
-    out = []
-    for a in np.linspace(0, 2 * np.pi, n, endpoint=False):
-        T = look_at([3 * np.cos(a), 3 * np.sin(a), 1.4], [0, 0, 0.4])
-        out.append((scene.render(intr, T)[0], intr, T))
-    return "synthetic boxes", out
-
-
-def downsample(depth: np.ndarray, intr: Intrinsics) -> tuple[np.ndarray, Intrinsics]:
-    small = cv2.resize(depth, (intr.width // 2, intr.height // 2), interpolation=cv2.INTER_NEAREST)
-    return small, intr.scaled(0.5, 0.5)
-
-
-class DictMap:
-    """Straightforward per-point accumulation into a dict (same semantics as SemanticVoxelMap)."""
-
-    def __init__(self, config: MapConfig) -> None:
-        self.config = config
-        self.vox: dict[tuple[int, int, int], list] = {}
-
-    def add_frame(self, depth, intr, T, dets) -> None:
-        pix, det, z = mask_points(depth, intr, dets, self.config)
-        pts = world_points(pix, z, intr, T)
-        vs = self.config.voxel_size
-        seen = set()
-        for p, n in zip(pts.tolist(), det.tolist()):
-            key = (math.floor(p[0] / vs), math.floor(p[1] / vs),
-                   math.floor(p[2] / vs))
-            if (key, n) in seen:  # one observation per detection per voxel
-                continue
-            seen.add((key, n))
-            e = self.vox.get(key)
-            probs = dets.class_probs[n]
-            if e is None:
-                self.vox[key] = [probs.astype(np.float64), 1, probs.copy()]
-            else:
-                e[0] += probs
-                e[1] += 1
-                np.maximum(e[2], probs, out=e[2])
 
 
 class KDTreeMap(DictMap):

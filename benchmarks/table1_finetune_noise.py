@@ -7,7 +7,7 @@ is the fine-tuning's own (sampling order, augmentation, initialisation of nothin
 
 Run (after ``lookaround bench table1 --config benchmarks/table1.yaml --out benchmarks/results/table1``)::
 
-    .venv/bin/python benchmarks/table1_finetune_noise.py --config benchmarks/table1.yaml \\
+    .venv/bin/python -m benchmarks.table1_finetune_noise --config benchmarks/table1.yaml \\
         --run benchmarks/results/table1 --cells "Look Around/reconciliation" "frontier/reconciliation" --seeds 1 2
 
 Writes ``RUN/finetune_noise/finetune_noise.json`` and ``.md`` (per-run eval reports beside them).
@@ -16,13 +16,12 @@ Writes ``RUN/finetune_noise/finetune_noise.json`` and ``.md`` (per-run eval repo
 from __future__ import annotations
 
 import json
+import os
 import statistics
-import sys
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one thread per fine-tuning process, before torch loads
 
-from table1_rerun import open_run, rerun_cells, rerun_parser, table_cell  # noqa: E402
+from benchmarks.common import open_run, rerun_cells, rerun_parser, table_cell
 
 
 def main() -> None:
@@ -44,7 +43,7 @@ def main() -> None:
         print(f"{row} / {column}: data seed {first}, fine-tuning seed {s}: mAP@50 {100 * r['map50']:.2f}", flush=True)
     lines = ["# Table I: fine-tuning noise alone", "",
              f"Cells of `{args.run}` rerun on the frames and labels of data seed {first} with other fine-tuning seeds "
-             "(`python benchmarks/table1_finetune_noise.py`). Box mAP@50 (%) on the same test set.", "",
+             "(`python -m benchmarks.table1_finetune_noise`). Box mAP@50 (%) on the same test set.", "",
              "| cell | " + " | ".join(f"fine-tuning seed {s}" for s in [first, *args.seeds]) + " | mean ± std | "
              "std over the table's seeds (exploration + fine-tuning) |",
              "|---|" + "---:|" * (len(args.seeds) + 3)]

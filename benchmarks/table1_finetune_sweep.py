@@ -9,7 +9,7 @@ set.
 
 Run (after the table)::
 
-    .venv/bin/python benchmarks/table1_finetune_sweep.py --config benchmarks/table1.yaml \\
+    .venv/bin/python -m benchmarks.table1_finetune_sweep --config benchmarks/table1.yaml \\
         --run benchmarks/results/table1 --cells "Look Around/reconciliation" "frontier/reconciliation" \\
         --key distill_weight --values 0 0.5 1 2 4 --val-scenes shifted:110 shifted:111
 
@@ -20,17 +20,17 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import statistics
-import sys
 from pathlib import Path
 
 import yaml
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one thread per fine-tuning process, before torch loads
 
-from table1_rerun import open_run, rerun_cells, rerun_parser  # noqa: E402  (puts the checkout on sys.path)
+from benchmarks.common import open_run, rerun_cells, rerun_parser
 
-from lookaround_cli.bench.table1 import Table1Run, evaluate_on  # noqa: E402
+from lookaround_cli.bench.table1 import Table1Run, evaluate_on
 
 
 def off_the_shelf_val(run: Table1Run, val_sets: list[Path], out: Path) -> float:
@@ -72,7 +72,7 @@ def main() -> None:
              f"First-seed frames and labels of `{args.run}`, fine-tuned with `{args.key}` set to each value (the table "
              f"uses {current}); box mAP@50 (%) on {cfg.test_views} views of each of {', '.join(args.val_scenes)} "
              "(validation scenes: neither explored nor in the table's test set). "
-             "`python benchmarks/table1_finetune_sweep.py` (its docstring gives the command).", "",
+             "`python -m benchmarks.table1_finetune_sweep` (its docstring gives the command).", "",
              "| cell | " + " | ".join(f"{args.key} = {v}" for v in values) + " |", "|---|" + "---:|" * len(values)]
     for spec, row in table.items():
         lines.append(f"| {spec} | " + " | ".join(f"{row[str(v)]:.2f}" for v in values) + " |")

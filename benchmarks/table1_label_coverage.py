@@ -27,7 +27,7 @@ map labels of one column (``reconciliation`` by default):
 
 Run (after the table)::
 
-    .venv/bin/python benchmarks/table1_label_coverage.py --config benchmarks/table1_more_scenes.yaml \\
+    .venv/bin/python -m benchmarks.table1_label_coverage --config benchmarks/table1_more_scenes.yaml \\
         --run benchmarks/results/table1_more_scenes
 
 Writes ``RUN/label_coverage.json`` and ``.md``.
@@ -37,23 +37,23 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
+import os
 from collections import Counter
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one thread per fine-tuning process, before torch loads
 
-from table1_rerun import open_run  # noqa: E402  (puts the checkout on sys.path)
+from benchmarks.common import open_run
 
-from lookaround_cli.bench.table1 import Table1Run  # noqa: E402
-from lookaround_cli.detection.cache import DetectionCache  # noqa: E402
-from lookaround_cli.io.dataset import Dataset  # noqa: E402
-from lookaround_cli.labeling.config import LabelConfig  # noqa: E402
-from lookaround_cli.evaluation.label_quality import box_iou_xywh  # noqa: E402
-from lookaround_cli.io.atomic import write_bytes_atomic, write_json_atomic  # noqa: E402
+from lookaround_cli.bench.table1 import Table1Run
+from lookaround_cli.detection.cache import DetectionCache
+from lookaround_cli.io.dataset import Dataset
+from lookaround_cli.labeling.config import LabelConfig
+from lookaround_cli.evaluation.label_quality import box_iou_xywh
+from lookaround_cli.io.atomic import write_bytes_atomic, write_json_atomic
 
 FATES = ("labelled", "ignored", "background")
 TEACH = ("label_correct", "corrections", "corruptions", "false_labels")
@@ -230,7 +230,7 @@ def main() -> None:
              f"against the detector's own detections in the same frame (`{args.detections}`, score >= {threshold}, "
              "best IoU >= 0.5): *corrections* (label right, detector wrong or missing), *corruptions* (label wrong, "
              "detector right); *false labels*: labels on no true box (IoU < 0.5). "
-             "`python benchmarks/table1_label_coverage.py` (its docstring gives the command).", "",
+             "`python -m benchmarks.table1_label_coverage` (its docstring gives the command).", "",
              "| row | seed | cell mAP@50 | frames trained | labels | instances | objects | labelled | ignored | background "
              "| skipped | right class | corrections | corruptions | false labels |",
              "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]

@@ -18,7 +18,7 @@ cost.
 
 Run (after ``lookaround bench table1 --config benchmarks/table1.yaml --out benchmarks/results/table1``)::
 
-    .venv/bin/python benchmarks/table1_label_oracle.py --config benchmarks/table1.yaml \\
+    .venv/bin/python -m benchmarks.table1_label_oracle --config benchmarks/table1.yaml \\
         --run benchmarks/results/table1 --cells "Look Around/reconciliation" "frontier/reconciliation" --seeds 0 1
 
 Writes ``RUN/label_oracle/label_oracle.json`` and ``.md`` (the repaired label files and per-run eval
@@ -28,19 +28,18 @@ reports beside them).
 from __future__ import annotations
 
 import json
-import sys
-from pathlib import Path
+import os
 from typing import Any
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+os.environ.setdefault("OMP_NUM_THREADS", "1")  # one thread per fine-tuning process, before torch loads
 
-from table1_rerun import open_run, rerun_cells, rerun_parser, table_cell  # noqa: E402  (puts the checkout on sys.path)
+from benchmarks.common import open_run, rerun_cells, rerun_parser, table_cell
 
-from lookaround_cli.bench.table1 import slug  # noqa: E402
-from lookaround_cli.evaluation.label_quality import PRCounts, greedy_match, label_quality  # noqa: E402
-from lookaround_cli.io.atomic import write_json_atomic  # noqa: E402
+from lookaround_cli.bench.table1 import slug
+from lookaround_cli.evaluation.label_quality import PRCounts, greedy_match, label_quality
+from lookaround_cli.io.atomic import write_json_atomic
 
 VARIANTS = ("precise", "complete")
 #: Added ground-truth objects get instance ids above every map instance id of the file.
@@ -167,7 +166,7 @@ def main() -> None:
     report["off_the_shelf"] = 100 * doc["off_the_shelf"]["map50"]
     write_json_atomic(out_dir / "label_oracle.json", report)
     lines = ["# Table I: what the pseudo-labels' false labels and missed objects cost", "",
-             f"Cells of `{args.run}` fine-tuned again with repaired map labels (`python benchmarks/table1_label_oracle.py`; "
+             f"Cells of `{args.run}` fine-tuned again with repaired map labels (`python -m benchmarks.table1_label_oracle`; "
              "a diagnosis that looks at the explored frames' ground truth). Box mAP@50 (%) on the table's test set. "
              "*precise*: false labels dropped; *complete*: missed objects added from the ground truth. "
              "P / R: label precision / recall (class-aware, IoU 0.5) over the explore scenes. "

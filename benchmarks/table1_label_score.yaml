@@ -1,44 +1,11 @@
-# benchmarks/table1_long_detector_seeds.yaml (seeds 0-2, Reconciliation) with the map labels filtered
-# by their own confidence: instances whose consistent probability of their class is below 0.7 become
-# ignore regions (`lookaround label --min-label-score`). A check of one idea, not a tuned setting:
-# 0.7 comes from that run's label_coverage.md, where labels scoring 0.7 or more have the true class
-# 62 % of the time against 33 % below (read from the explored frames' ground truth, which no
-# label-free cell sees). The explored logs, datasets, detections and test set are hard-linked from
-# benchmarks/results/table1_long_detector_seeds (the labels are made again). Committed in
-# benchmarks/results/table1_label_score/ (`lookaround bench table1 --config
-# benchmarks/table1_label_score.yaml --out benchmarks/results/table1_label_score`).
-detector: data_samples/detector/compact_source_long.pt
-# shifted:300-301 are the main table's explore scenes; 304-307 are new (302-303 and 110-111 are
-# the validation scenes, 100-102 the test scenes)
-explore_scenes: [shifted:300, shifted:301, shifted:304, shifted:305, shifted:306, shifted:307]
-test_scenes: [shifted:100, shifted:101, shifted:102]
-test_views: 60
-steps_per_scene: 66           # every row collects 6 x 67 = 402 frames, as in the main table
-width: 320
-height: 240
-rows:
-  - {name: random goals, policy: random-goals, baseline: true}
-  - {name: frontier, policy: frontier, baseline: true}
-  # the bundled policy; its mean goal collapses towards the robot (policies/lookaround/README.md), so goals are sampled
-  - {name: Look Around, policy: lookaround, stochastic: true}
+# table1_long_detector_seeds (seeds 0-2, Reconciliation) with the map labels filtered by their own
+# confidence: instances whose consistent probability of their class is below 0.7 become ignore regions
+# (`lookaround label --min-label-score`). A check of one idea, not a tuned setting: 0.7 comes from that
+# run's label_coverage.md (read from the explored frames' ground truth, which no label-free cell
+# sees). Explored data hard-linked from that run; the labels are made again. Committed in
+# benchmarks/results/table1_label_score/.
+base: table1_long_detector_seeds.yaml
 columns: [reconciliation]
 seeds: [0, 1, 2]
-key_rows: [Look Around, random goals, frontier]   # every row gets every seed
 key_columns: [reconciliation]
-explore_detector: detector
-finetune:
-  optimizer: adamw
-  lr: 0.00001   # chosen on the validation scenes (table1_long_detector/finetune_sweep/lr.md)
-  weight_decay: 0.0001
-  epochs: 3
-  batch_size: 8
-  micro_batch: 4
-  workers: 0
-  threads: 1
-  skip_unlabelled: true
-  distill_weight: 1.0
-jobs: 2
-label:
-  merge_codetected: true
-  min_view_support: 0.2
-  min_label_score: 0.7   # instances below: ignore regions instead of labels
+label: {min_label_score: 0.7}   # instances below: ignore regions instead of labels

@@ -1,43 +1,8 @@
-# Table I of benchmarks/table1_more_scenes.yaml (the same six explore scenes, 402 frames per row,
-# test set and recipe) with a stronger off-the-shelf detector: compact_source_long.pt, the same
-# compact detector trained 5 more epochs on the same source-style data
-# (data_samples/detector/make_compact_long.sh). The diagnoses of the six-scene run point here: the
-# map labels hold only what the detector finds with a score of 0.5 or more. Every row gets 3 seeds
-# of Reconciliation (the other columns: seed 0). Committed in
-# benchmarks/results/table1_long_detector/ (`lookaround bench table1 --config
-# benchmarks/table1_long_detector.yaml --out benchmarks/results/table1_long_detector`).
-# Keys are Table1Config fields (lookaround_cli/bench/config.py); anything left out keeps its default.
+# table1_more_scenes (the same six explore scenes, 402 frames per row, test set and recipe) with a
+# stronger off-the-shelf detector: compact_source_long.pt, the same compact detector trained 5 more
+# epochs on the same source-style data (data_samples/detector/make_compact_long.sh). Every row gets 3
+# seeds of Reconciliation (the other columns: seed 0). Committed in benchmarks/results/table1_long_detector/.
+base: table1_more_scenes.yaml
 detector: data_samples/detector/compact_source_long.pt
-# shifted:300-301 are the main table's explore scenes; 304-307 are new (302-303 and 110-111 are
-# the validation scenes, 100-102 the test scenes)
-explore_scenes: [shifted:300, shifted:301, shifted:304, shifted:305, shifted:306, shifted:307]
-test_scenes: [shifted:100, shifted:101, shifted:102]
-test_views: 60
-steps_per_scene: 66           # every row collects 6 x 67 = 402 frames, as in the main table
-width: 320
-height: 240
-rows:
-  - {name: random goals, policy: random-goals, baseline: true}
-  - {name: frontier, policy: frontier, baseline: true}
-  # the bundled policy; its mean goal collapses towards the robot (policies/lookaround/README.md), so goals are sampled
-  - {name: Look Around, policy: lookaround, stochastic: true}
-columns: [self-training, seal, reconciliation, ground-truth]
 seeds: [0, 1, 2]
-key_rows: [Look Around, random goals, frontier]   # every row gets 3 seeds of the key columns
 key_columns: [reconciliation]
-explore_detector: detector
-finetune:
-  optimizer: adamw
-  lr: 0.0001
-  weight_decay: 0.0001
-  epochs: 3
-  batch_size: 8
-  micro_batch: 4
-  workers: 0
-  threads: 1
-  skip_unlabelled: true
-  distill_weight: 1.0
-jobs: 2
-label:
-  merge_codetected: true
-  min_view_support: 0.2

@@ -1,40 +1,7 @@
 # Table I with the paper's map labels alone (no view-support filter, no floor clearance) and every frame
-# fine-tuned on, labelled or not (finetune.skip_unlabelled false), committed in
-# benchmarks/results/table1_paper_map/ (`lookaround bench table1 --config benchmarks/table1_paper_map.yaml`);
-# otherwise the same as benchmarks/table1.yaml. Keys are Table1Config fields (lookaround_cli/bench/config.py).
-detector: data_samples/detector/compact_source.pt
-# scenes of the `shifted` family the robot explores (the detector never saw that family;
-# benchmarks/results/domain_gap.md says why not the `target` family)
-explore_scenes: [shifted:300, shifted:301]
-# other `shifted` scenes, never explored: random viewpoints with varied headings, ground truth
-test_scenes: [shifted:100, shifted:101, shifted:102]
-test_views: 60
-steps_per_scene: 200          # every row collects 2 x 201 frames
-width: 320
-height: 240
-rows:
-  - {name: random goals, policy: random-goals, baseline: true}
-  - {name: frontier, policy: frontier, baseline: true}
-  # the bundled policy; its mean goal collapses towards the robot (policies/lookaround/README.md), so goals are sampled
-  - {name: Look Around, policy: lookaround, stochastic: true}
-columns: [self-training, seal, reconciliation, ground-truth]
-seeds: [0, 1]
-key_rows: [Look Around, best-baseline]
-key_columns: [reconciliation]
-explore_detector: detector    # the off-the-shelf detector builds the robot's online map, as on a real robot
-finetune:                     # the same recipe for every cell (TrainConfig keys)
-  optimizer: adamw
-  lr: 0.0001
-  weight_decay: 0.0001
-  epochs: 3
-  batch_size: 8
-  micro_batch: 4
-  workers: 0
-  threads: 1
-  skip_unlabelled: false     # as committed: every frame, labelled or not
-  distill_weight: 0.0        # as committed: no background distillation
-jobs: 2
+# fine-tuned on (table1_all_images with the map filters off). Committed in
+# benchmarks/results/table1_paper_map/.
+base: table1_all_images.yaml
 label:                        # the paper's map: every instance kept, floor voxels included
   min_view_support: null
   floor_clearance: null
-  ignore_score_threshold: null  # as committed: before the ignore regions

@@ -9,7 +9,7 @@ how many seeds Look Around is ahead (scipy.stats).
 
 Run (after the table)::
 
-    .venv/bin/python benchmarks/table1_row_tests.py --run benchmarks/results/table1_long_detector_seeds
+    .venv/bin/python -m benchmarks.table1_row_tests --run benchmarks/results/table1_long_detector_seeds
 
 Writes ``RUN/row_tests.json`` and ``.md``.
 """
@@ -18,16 +18,14 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from scipy import stats
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from lookaround_cli.io.atomic import write_bytes_atomic, write_json_atomic  # noqa: E402
+from lookaround_cli.io.atomic import write_bytes_atomic, write_json_atomic
 
 
 def cell_seeds(table1: dict[str, Any]) -> dict[tuple[str, str], dict[int, float]]:
@@ -78,7 +76,7 @@ def main() -> None:
         raise SystemExit(f"error: {path} not found: run the table first")
     res = row_tests(json.loads(path.read_text()), args.focus)
     lines = [f"# Significance of the differences in `{args.run}`", "",
-             f"Off-the-shelf mAP@50 {res['off_the_shelf']:.2f}. `python benchmarks/table1_row_tests.py --run {args.run}`.", "",
+             f"Off-the-shelf mAP@50 {res['off_the_shelf']:.2f}. `python -m benchmarks.table1_row_tests --run {args.run}`.", "",
              "| row | column | seeds | mean ± std | gain | p (t-test against off-the-shelf) |", "|---|---|---:|---:|---:|---:|"]
     for c in res["cells"]:
         sd = "" if c["std"] is None else f" ± {c['std']:.2f}"

@@ -10,7 +10,7 @@ import pytest
 
 from lookaround_cli.errors import InputError
 from lookaround_cli.io.image_codecs import (
-    compressed_depth_format, decode_color, decode_depth, encode_compressed_color, encode_compressed_depth,
+    compressed_depth_format, decode_color, decode_depth, decode_depth_mm, encode_compressed_color, encode_compressed_depth,
     is_depth_encoding,
 )
 from lookaround_cli.io.messages import ImageMsg
@@ -74,6 +74,28 @@ def test_raw_16bit_depth_is_millimetres(encoding: str, pad: int, bigendian: bool
     out = decode_depth(msg)
     assert out.dtype == np.float32 and out.shape == (H, W)
     np.testing.assert_array_equal(out, MM.astype(np.float32) * np.float32(1e-3))
+
+
+@pytest.mark.parametrize("bigendian", [False, True])
+@pytest.mark.parametrize("pad", [0, 6])
+def test_depth_mm_fast_path_writes_the_same_png(pad: int, bigendian: bool) -> None:
+    """16UC1 straight to the dataset PNG: the same bytes as through float metres, and it decodes back."""
+    from lookaround_cli.io.dataset import encode_depth_png, encode_depth_png_mm
+
+    mm = MM.copy()
+    mm[0, :3] = (0, 1, 65535)
+    msg = raw_msg(mm, "16UC1", step=W * 2 + pad, bigendian=bigendian)
+    raw = decode_depth_mm(msg)
+    np.testing.assert_array_equal(raw, mm)
+    for level in (0, 1, 6):
+        png = encode_depth_png_mm(raw, level)
+        assert png == encode_depth_png(decode_depth(msg), level)
+        back = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
+        np.testing.assert_array_equal(back, mm)
+    every = np.arange(2**16, dtype=np.uint16).reshape(256, 256)  # every value, both paths
+    assert encode_depth_png_mm(every, 1) == encode_depth_png(every.astype(np.float32) * np.float32(1e-3), 1)
+    assert decode_depth_mm(raw_msg(np.ones((H, W), np.float32), "32FC1")) is None
+    assert decode_depth_mm(compressed_msg(b"", "16UC1; compressedDepth png")) is None
 
 
 @pytest.mark.parametrize("bigendian", [False, True])

@@ -285,10 +285,17 @@ def test_existing_output_needs_overwrite_and_missing_input(tmp_path, capsys):
     (tmp_path / "ds").mkdir()
     (tmp_path / "ds" / "mine.txt").write_text("keep me")
     rc, err = run_err(capsys, tmp_path / "bag", "--out", tmp_path / "ds")
-    assert rc != 0 and "--overwrite" in err
+    assert rc == 2 and str(tmp_path / "ds") in err
     assert (tmp_path / "ds" / "mine.txt").read_text() == "keep me"
-    assert ingest(tmp_path / "bag", "--out", tmp_path / "ds", "--overwrite") == 0
-    assert len(Dataset(tmp_path / "ds")) == 3
+    # --overwrite replaces only a folder lookaround wrote: this one is refused and kept (issue 25)
+    rc, err = run_err(capsys, tmp_path / "bag", "--out", tmp_path / "ds", "--overwrite")
+    assert rc == 2 and "no lookaround command wrote" in err
+    assert (tmp_path / "ds" / "mine.txt").read_text() == "keep me"
+    assert ingest(tmp_path / "bag", "--out", tmp_path / "ds2") == 0
+    rc, err = run_err(capsys, tmp_path / "bag", "--out", tmp_path / "ds2")
+    assert rc == 2 and "--overwrite" in err
+    assert ingest(tmp_path / "bag", "--out", tmp_path / "ds2", "--overwrite") == 0
+    assert len(Dataset(tmp_path / "ds2")) == 3
     rc, err = run_err(capsys, tmp_path / "nope.bag", "--out", tmp_path / "x")
     assert rc != 0 and "nope.bag" in err and "no such file" in err
     rc, err = run_err(capsys, tmp_path / "nope.bag", "--out", tmp_path / "x", "--debug")

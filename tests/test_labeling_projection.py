@@ -8,7 +8,7 @@ import pytest
 from lookaround_cli.geometry.camera import Intrinsics
 from lookaround_cli.io import coco as coco_io
 from lookaround_cli.labeling.projection import RenderSet, VoxelLookup, _level_of, project_frame, render_instances
-from lookaround_cli.labeling.rle import encode_counts, label_image_rles
+from lookaround_cli.labeling.rle import encode_counts, encode_counts_many, label_image_rles
 from lookaround_cli.mapping.instances import extract_instances
 from lookaround_cli.mapping.noise import BoxScene, detections_from_instances, look_at
 from lookaround_cli.mapping.voxel_map import SemanticVoxelMap, pack_keys
@@ -58,7 +58,58 @@ def test_encode_counts_large_values() -> None:
     assert encode_counts(counts) == coco_io._encode_counts(counts.tolist())
 
 
+def test_encode_counts_many_equals_one_at_a_time() -> None:
+    rng = np.random.default_rng(3)
+    many = [np.array([307200]), np.array([0, 5]), np.array([4, 1, 9]), np.array([0, 5, 100000, 3, 2**20, 7, 1]),
+            rng.integers(0, 5000, size=200)]
+    got = encode_counts_many(many)
+    assert got == [coco_io._encode_counts(c.tolist()) for c in many]
+    assert encode_counts_many([]) == []
+
+
 # --------------------------------------------------------------------------------- splats
+
+
+def test_zbuffer_ranks_equal_brute_force_min_of_splat_keys(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The rank z-buffer (any rank dtype) gives every pixel the smallest key of the splats covering it."""
+    import lookaround_cli.labeling.projection as proj
+    from lookaround_cli.mapping.instances import Instances
+
+    intr = Intrinsics(60.0, 60.0, 31.5, 23.5, 64, 48)
+    rng = np.random.default_rng(5)
+    ijk = np.unique(rng.integers([-25, -18, 30], [25, 18, 45], size=(800, 3)), axis=0)  # 1.5-2.25 m ahead
+    keys = pack_keys(ijk)
+    order = np.argsort(keys)
+    ijk, keys = ijk[order], keys[order]
+    owner = rng.integers(0, 3, size=keys.size)
+    grp = np.argsort(owner, kind="stable")  # voxels grouped by instance, as Instances holds them
+    ijk, keys, owner = ijk[grp], keys[grp], owner[grp]
+    vs = 0.05
+    centres = (ijk + 0.5) * vs
+    offsets = np.searchsorted(owner, np.arange(4))
+    lo = np.stack([centres[owner == u].min(0) - vs / 2 for u in range(3)])
+    hi = np.stack([centres[owner == u].max(0) + vs / 2 for u in range(3)])
+    inst = Instances(np.ones(3, np.int64), np.tile([0.0, 1.0], (3, 1)), np.ones(3, np.int64), np.bincount(owner),
+                     lo, hi, (lo + hi) / 2, keys, offsets, vs)
+    rs = RenderSet.from_instances(inst, membership_dilation=None)
+    # brute force: every voxel a (2 * level + 1)-square of its key; the smallest key wins
+    z = centres[:, 2]
+    u = np.rint(centres[:, 0] / z * intr.fx + intr.cx).astype(int)
+    v = np.rint(centres[:, 1] / z * intr.fy + intr.cy).astype(int)
+    h = _level_of(np.maximum(np.ceil((intr.fx * vs / z - 1) / 2), 0).astype(int))
+    assert h.max() < 8  # one full-resolution scale: footprints are exact squares
+    key = np.rint(z / proj.Z_QUANTUM) * 2.0**proj.ID_BITS + owner
+    ref = np.full((intr.height, intr.width), proj.EMPTY_KEY)
+    for k in range(len(key)):
+        y0, y1, x0, x1 = (max(int(c), 0) for c in (v[k] - h[k], v[k] + h[k] + 1, u[k] - h[k], u[k] + h[k] + 1))
+        ref[y0:y1, x0:x1] = np.minimum(ref[y0:y1, x0:x1], key[k])
+    assert (ref < proj.EMPTY_KEY).mean() > 0.3
+    for dtype in (np.uint16, np.float32, np.float64):
+        monkeypatch.setattr(proj, "_rank_dtype", lambda n, d=dtype: d)
+        zb = proj.render_zbuffer(rs, intr, np.eye(4))
+        assert zb.ranks.dtype == dtype
+        assert np.array_equal(zb.key_image(), ref)
+        assert zb.instances.tolist() == [0, 1, 2]
 
 
 def test_level_rounding_bounds() -> None:

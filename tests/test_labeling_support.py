@@ -164,7 +164,7 @@ def test_second_projection_is_skipped_only_where_nothing_dropped_can_show(box_ds
     fast = run_label(ds, src, tmp_path / "fast.json", cfg)
     n_fast = calls["n"]
     # the reference: every frame projected again after the drop
-    monkeypatch.setattr(pipeline, "instances_in_view", lambda inst, *a, **k: np.ones(len(inst), bool))
+    monkeypatch.setattr(pipeline, "_dropped_touch", lambda proj, gone: True)
     calls["n"] = 0
     slow = run_label(ds, src, tmp_path / "slow.json", cfg)
     assert calls["n"] == 2 * len(ds)

@@ -25,7 +25,7 @@ def _coco(cat_ids: dict[str, int], seed: int) -> tuple[dict, list[dict]]:
     images = [{"id": 10 + i, "file_name": f"rgb/{i:06d}.jpg", "width": 100, "height": 100} for i in range(4)]
     anns, res = [], []
     for im in images:
-        for name, cid in cat_ids.items():
+        for cid in cat_ids.values():
             x, y = rng.uniform(0, 60, 2)
             anns.append({"id": len(anns) + 1, "image_id": im["id"], "category_id": cid, "bbox": [x, y, 30, 30], "area": 900, "iscrowd": 0})
             res.append({"image_id": im["id"], "category_id": cid, "bbox": [x + rng.uniform(-8, 8), y, 30, 30], "score": float(rng.uniform())})

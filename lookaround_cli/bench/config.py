@@ -3,7 +3,7 @@ are tested, the rows (exploration policies) and columns (perception methods), th
 fine-tuning recipe every cell shares.
 
 Paths in a config file are relative to the current directory (the repository root for the bundled
-configs). Defaults are the full table at the scale this 2-core machine runs in a few hours; ``QUICK``
+configs), except ``base:``, which names the file a config starts from relative to the config itself. Defaults are the full table at the scale this 2-core machine runs in a few hours; ``QUICK``
 is the `--quick` preset that ``make demo`` runs.
 """
 
@@ -197,19 +197,80 @@ def _rows_from(values: Any) -> tuple[RowSpec, ...]:
     return tuple(out)
 
 
+#: the key that names the config file a config file starts from (a path relative to the file)
+BASE_KEY = "base"
+#: the key listing dotted keys to drop after the merge (``label.merge_codetected``): back to the default
+UNSET_KEY = "unset"
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``over`` applied on ``base``: nested tables merge key by key, any other value replaces."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _unset(values: dict[str, Any], keys: Any, where: Path) -> None:
+    """Remove the dotted ``keys`` from ``values`` in place (a key the merge does not hold is an error)."""
+    if not isinstance(keys, list) or not all(isinstance(k, str) for k in keys):
+        raise InputError(f"{where}: {UNSET_KEY} must be a list of dotted keys, e.g. [label.merge_codetected]")
+    for key in keys:
+        *parents, last = key.replace("-", "_").split(".")
+        table: Any = values
+        for p in parents:
+            table = table.get(p) if isinstance(table, dict) else None
+        if not isinstance(table, dict) or last not in table:
+            raise InputError(f"{where}: {UNSET_KEY}: {key!r} is not set by the file or its bases")
+        del table[last]
+
+
+def read_table1_file(path: Path | str, _seen: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """The values of a Table I config file with its ``base:`` chain applied (``base`` and ``unset``
+    removed): what the file means on its own, before defaults.
+
+    A file may name another with ``base: OTHER.yaml`` (relative to the file); its keys apply over the
+    base's, nested tables (``finetune``, ``label``, ``label.map``) merging key by key, lists and
+    scalars replacing. ``unset: [dotted.key, ...]`` then drops keys, so that they take their defaults.
+
+    Raises:
+        InputError: an unreadable file, a missing base, a cycle of bases, or an ``unset`` of a key
+            that is not set.
+    """
+    path = Path(path)
+    here = path.resolve()
+    if here in _seen:
+        chain = " -> ".join(str(p) for p in (*_seen, here))
+        raise InputError(f"{path}: {BASE_KEY}: the bases form a cycle ({chain})")
+    values = load_config_file(path, "table1")
+    base_name = values.pop(BASE_KEY, None)
+    unset = values.pop(UNSET_KEY, None)
+    if base_name is not None:
+        if not isinstance(base_name, str) or not base_name:
+            raise InputError(f"{path}: {BASE_KEY} must be a file name, e.g. {BASE_KEY}: table1.yaml")
+        base_path = path.parent / base_name
+        if not base_path.is_file():
+            raise InputError(f"{path}: {BASE_KEY}: {base_path} does not exist (it is relative to {path.parent})")
+        values = _merge(read_table1_file(base_path, (*_seen, here)), values)
+    if unset is not None:
+        _unset(values, unset, path)
+    return values
+
+
 def load_table1_config(path: Path | str | None, base: Table1Config = Table1Config(),
                        overrides: dict[str, Any] | None = None) -> Table1Config:
     """Read a YAML/TOML/JSON config (a ``table1`` table or the top level) over ``base``.
 
     Args:
-        path: the file, or None for ``base`` alone.
+        path: the file, or None for ``base`` alone; its ``base:`` chain is applied first
+            (:func:`read_table1_file`).
         base: defaults (the full table, or :data:`QUICK`).
         overrides: values set after the file (CLI flags).
 
     Raises:
         InputError: unknown keys or inconsistent values.
     """
-    values = load_config_file(path, "table1") if path is not None else {}
+    values = read_table1_file(path) if path is not None else {}
     for k, v in (overrides or {}).items():
         if v is None:
             continue

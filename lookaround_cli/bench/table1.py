@@ -23,13 +23,13 @@ import os
 import re
 import shutil
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from contextlib import nullcontext
 from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from lookaround_cli import __version__
 from lookaround_cli.bench.config import BEST_BASELINE, COLUMN_LOSSES, Table1Config, config_to_dict
@@ -157,10 +157,10 @@ class Table1Run:
     # ------------------------------------------------------------------ stages
     def label_config(self, method: str) -> Any:
         """The resolved :class:`LabelConfig` of one perception column."""
-        from lookaround_cli.labeling.config import LabelConfig
+        from lookaround_cli.labeling.config import LabelConfig, Method
 
         # updated() merges a nested ``map`` table into the MapConfig (a plain replace would leave a dict)
-        return LabelConfig(method=method).updated(dict(self.cfg.label), "table1 label")
+        return LabelConfig(method=cast(Method, method)).updated(dict(self.cfg.label), "table1 label")
 
     def config_doc(self) -> dict[str, Any]:
         """What ``config.json`` records: the run's config and the resolved label config of each
@@ -174,8 +174,10 @@ class Table1Run:
         cfg_path = self.out / "config.json"
         doc = self.config_doc()
         if self.out.exists() and any(not p.name.startswith(".") for p in self.out.iterdir()):
-            if not cfg_path.is_file():
-                raise InputError(f"{self.out}: exists and is not a table1 output folder; choose another --out")
+            from lookaround_cli.io.output_dir import output_kind
+
+            if output_kind(self.out) != "table1":
+                raise InputError(f"{self.out}: exists and is not a table1 output folder (no table1 config.json); choose another --out")
             old = json.loads(cfg_path.read_text())
             added = _added(old, doc)
             if added is not None and any(added.values()):
@@ -310,7 +312,7 @@ class Table1Run:
                 "detect_batch": self.cfg.detect_batch}
 
 
-def evaluate_on(weights: str, test_sets: list[Path | str], name: str, out: Path, threads: int | None,
+def evaluate_on(weights: str, test_sets: Sequence[Path | str], name: str, out: Path, threads: int | None,
                 batch: int = 2) -> dict[str, Any]:
     """mAP of a checkpoint on the pooled test sets; writes the eval report into ``out``.
 
@@ -470,8 +472,8 @@ def run_table1(cfg: Table1Config, out: Path | str, overwrite: bool = False, log:
     key_rows = resolve_key_rows(cfg, results)
     extra = [Cell(r, c, s) for s in cfg.seeds[1:] for r in key_rows for c in cfg.key_columns]
     for s in cfg.seeds[1:]:
-        for r in key_rows:
-            collect(r, s, cfg.key_columns)
+        for row in key_rows:
+            collect(row, s, cfg.key_columns)
     if extra:
         results += run_cells(run, extra, test_sets, done)
     # wall and stage times add up over the invocations that built this folder (a resumed run counts them all)

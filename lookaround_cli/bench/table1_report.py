@@ -254,7 +254,7 @@ def write_outputs(run: Any, off: dict, results: list[dict], explore_stats: dict,
         exploration[r] = {"frames": sum(s["frames"] for s in summ), "disagreement": sum(s.get("disagreement", 0.0) for s in summ),
                           "explored_m2": sum(s.get("explored_m2", 0.0) for s in summ),
                           "path_m": sum(s.get("path_m", 0.0) for s in summ), "per_scene": summ}
-    labels = {}
+    labels: dict[str, dict[str, Any]] = {}
     for r in rows:
         labels[r] = {}
         for c in cfg.columns:

@@ -37,7 +37,9 @@ def table1_cmd(
     """
     from lookaround_cli.bench.config import QUICK, Table1Config, load_table1_config
     from lookaround_cli.bench.table1 import run_table1
+    from lookaround_cli.io.output_dir import check_not_input
 
+    check_not_input(out, [config, Path(detector) if detector else None])
     base = QUICK if quick else Table1Config()
     cfg = load_table1_config(config, base, {"steps_per_scene": steps, "test_views": test_views, "jobs": jobs, "detector": detector,
                                             "finetune": None if epochs is None else {"epochs": epochs}})
@@ -61,3 +63,51 @@ def table1_cmd(
     console.print(t)
     console.print(f"table: {Path(out) / 'table1.md'}; every number: {Path(out) / 'table1.json'}")
     console.print(f"pictures: {', '.join(str(Path(out) / p) for p in doc['pictures'])}")
+
+
+@bench_app.command("consistency", no_args_is_help=True)
+def consistency_cmd(
+    dataset: Path = typer.Argument(..., help="Dataset with ground truth (annotations/ground_truth.json with instance_id per annotation)."),
+    detections: str = typer.Option(..., "--detections", "-d", help="Detections to measure: a `detect` cache name, gt or gt-noisy[:SEED]."),
+    out: Optional[Path] = typer.Option(None, "--out", "-o", help="Report folder (default: DATASET/reports/agreement-NAME)."),
+    gt: Optional[Path] = typer.Option(None, "--gt", help="Ground-truth COCO JSON (default: DATASET/annotations/ground_truth.json)."),
+    iou: float = typer.Option(0.5, "--iou", help="IoU a detection needs to match a ground-truth object (any class)."),
+    match: str = typer.Option("mask", "--match", help="mask or box IoU."),
+    score_threshold: float = typer.Option(0.5, "--score-threshold", help="Ignore detections scoring lower."),
+    min_views: int = typer.Option(3, "--min-views", min=1, help="Measure objects seen in at least this many frames."),
+    classes: Optional[str] = typer.Option(None, "--classes", help="Task classes for gt/gt-noisy (names, comma-separated, or a file)."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace an earlier report in --out."),
+) -> None:
+    """The premise measurement: does the detector label the same object alike from different views?
+
+    Per true object seen in >= --min-views frames: detection rate, view agreement (detected views of its
+    modal class), whether the modal class is right, entropy of its pooled class distribution; and all of it
+    by viewing distance, angle to the object's front, truncation and occlusion. Writes agreement.json,
+    agreement.md and agreement.png.
+    """
+    from lookaround_cli.cli.detect_cmd import split_names
+    from lookaround_cli.evaluation.view_agreement import AgreementConfig, check_report_dir, measure_view_agreement, write_agreement_report
+    from lookaround_cli.io.dataset import Dataset
+
+    cfg = AgreementConfig(iou=iou, match=match, score_threshold=score_threshold, min_views=min_views).validate()
+    ds = Dataset(dataset)
+    out = out or ds.root / "reports" / f"agreement-{detections.replace(':', '-')}"
+    check_report_dir(out, overwrite)  # before the work
+    with progress_bar(f"view agreement {detections}", "frames") as update:
+        res = measure_view_agreement(ds, detections, cfg, split_names(classes), gt, progress=update)
+    paths = write_agreement_report(res, out, overwrite=overwrite)
+    s = res.summary
+    t = Table(title=f"view agreement of {detections} ({s['objects']} objects seen in >= {min_views} views)")
+    for col in ("class", "objects", "detected (median)", "agreement (median)", "modal right"):
+        t.add_column(col, justify="left" if col == "class" else "right")
+
+    def pct(x: Optional[float]) -> str:
+        return "n/a" if x is None else f"{100 * x:.1f} %"
+
+    for name, c in {**res.per_class, "all": s}.items():
+        t.add_row(name, str(c["objects"]), pct(c["detection_rate_median"]),
+                  "n/a" if c["agreement_median"] is None else f"{c['agreement_median']:.2f}", pct(c["modal_correct_share"]))
+    console.print(t)
+    for n in res.notes:
+        console.print(f"[yellow]note:[/] {n}")
+    console.print(f"report: {paths['markdown']}; plot: {paths['png']}")

@@ -11,7 +11,7 @@ from typing import Optional
 import typer
 from rich.table import Table
 
-from lookaround_cli.cli.app import app
+from lookaround_cli.cli.app import app, on_interrupt
 from lookaround_cli.cli.progress import console, progress_bar
 from lookaround_cli.errors import InputError
 
@@ -38,6 +38,21 @@ def _explorer_config(goal_interval: int, episode_steps: int, reward: str, detect
     base = ExplorerConfig(goal_interval=goal_interval, episode_steps=episode_steps, replan_every=replan_every,
                           reward=rew, observation=obs, detector=det)
     return apply_to_dataclass(base, extra, "[explore]")
+
+
+def _not_input(out: Path, *inputs) -> None:
+    """Refuse an --out that is, holds or lies inside an input (scene folders, policies, config...)."""
+    from lookaround_cli.io.output_dir import check_not_input
+
+    check_not_input(out, [Path(p) for p in inputs if p is not None])
+
+
+def _prepare_report(out: Path, kind: str, inputs: list, inside_ok: tuple = ()) -> None:
+    """An --out folder a rerun regenerates: new, empty or one of ``kind``; never an input."""
+    from lookaround_cli.io.output_dir import prepare_output_dir
+
+    prepare_output_dir(out, False, (kind,), inputs=[Path(p) for p in inputs if p is not None], inside_ok=inside_ok,
+                       replace_own=True)
 
 
 def _table(title: str, rows: dict) -> None:
@@ -83,6 +98,7 @@ def train_cmd(
     from lookaround_cli.policy.scenes import parse_scenes
     from lookaround_cli.policy.training import train
 
+    _not_input(out, *scenes, detector, config, scene_cache)
     refs = parse_scenes(scenes)
     ex = _explorer_config(goal_interval, episode_steps, reward, detector, not no_cache, replan_every, config)
     ppo = PPOConfig(learning_rate=lr, gamma=gamma, ent_coef=ent_coef, vf_coef=vf_coef, n_steps=n_steps,
@@ -95,6 +111,9 @@ def train_cmd(
     _table(f"train → {r.out}", {"steps": r.steps, "episodes": r.episodes, "wall s": round(r.wall_s, 1),
                                 "policy": str(r.policy), "reward curve": str(r.out / "reward_curve.png"),
                                 "interrupted (resume with --resume)": r.stopped_early})
+    if r.stopped_early:  # Ctrl-C: the checkpoint is written; exit as an interrupted command does
+        on_interrupt(f"the training state is kept in {r.out / 'checkpoints'}; rerun with --resume to continue")
+        raise typer.Exit(130)
 
 
 def _sim_config(seed: int, no_noise: bool, width: int, height: int):
@@ -131,6 +150,7 @@ def run_cmd(
     from lookaround_cli.policy.runner import run_online
     from lookaround_cli.policy.scenes import parse_scenes
 
+    _not_input(out, scene, policy, detector, config, scene_cache)
     refs = parse_scenes([scene])
     if len(refs) != 1:
         raise InputError(f"--scene {scene}: names {len(refs)} scenes; give one")
@@ -187,6 +207,7 @@ def eval_cmd(
     from lookaround_cli.policy.runner import evaluate, markdown_table, write_evaluation
     from lookaround_cli.policy.scenes import parse_scenes
 
+    _prepare_report(out, "explore-eval", [*scenes, *policy, detector, config, scene_cache])
     refs = parse_scenes(scenes)
     ex = _explorer_config(goal_interval, steps, "disagreement", detector, True, replan_every, config)
     sensor = SensorConfig(width=width, height=height, seed=seed)
@@ -216,6 +237,8 @@ def replay_cmd(
     from lookaround_cli.policy.goals import make_goal_source
     from lookaround_cli.policy.replay import replay
 
+    ds_parts = [dataset / n for n in ("dataset.json", "frames.jsonl", "rgb", "depth", "annotations", "detections", "labels")]
+    _prepare_report(out, "replay", [dataset, *ds_parts, policy, config], inside_ok=[dataset])
     ex = _explorer_config(goal_interval, 300, "disagreement", "gt-noisy", False, 1, config)
     src = make_goal_source(policy, 0.18, 30.0, ex.occupancy.cell_m, not stochastic)
     with progress_bar("replay", unit="frames") as update:

@@ -10,10 +10,25 @@ from typing import Any, Optional
 
 import typer
 
-from lookaround_cli.cli.app import app
+from lookaround_cli.cli.app import app, on_interrupt
 from lookaround_cli.cli.detect_cmd import rate_progress, split_names
 from lookaround_cli.cli.progress import console
 from lookaround_cli.errors import InputError
+
+
+def _check_out(out: Path, overwrite: bool, sources: list, files: list[Any]) -> None:
+    """Refuse an --out that is or holds an input, or a folder other than a finetune run (before any work)."""
+    from lookaround_cli.io.output_dir import prepare_output_dir
+
+    inputs: list[Any] = [f for f in files if f is not None and Path(f).exists()]
+    inside_ok = []
+    for s in sources:
+        root = Path(s.dataset)
+        inputs += [s.labels, *(root / n for n in ("dataset.json", "frames.jsonl", "rgb", "depth", "annotations", "detections", "labels"))]
+        inputs.append(root)
+        inside_ok.append(root)
+    # Its own runs are left to the engine, which knows --resume from --overwrite.
+    prepare_output_dir(out, overwrite, ("finetune",), inputs=inputs, inside_ok=inside_ok, replace_own=True)
 
 
 @app.command(no_args_is_help=True)
@@ -24,7 +39,7 @@ def finetune(
     arch: Optional[str] = typer.Option(None, "--arch", help="Architecture: for training from scratch, or of a plain state_dict (r50, r50v2, compact)."),
     val: Optional[list[str]] = typer.Option(None, "--val", help="Validation labels DATASET[:LABELS] for --select best-val (never the test set). Repeatable."),
     config: Optional[Path] = typer.Option(None, "--config", help="TOML/JSON file (a \\[finetune] table) with TrainConfig keys: lr, epochs, soft_alpha, triplet_margin, use_triplet, brightness, ...; flags override it."),
-    classes: Optional[str] = typer.Option(None, "--classes", help="Task classes, comma-separated (default: the paper's six for COCO, else the checkpoint's)."),
+    classes: Optional[str] = typer.Option(None, "--classes", help="Task classes: names, comma-separated, or a file (one per line, JSON, COCO categories, YOLO data YAML); default: the training labels' classes."),
     epochs: Optional[int] = typer.Option(None, "--epochs", help="Epochs (paper: 10)."),
     batch_size: Optional[int] = typer.Option(None, "--batch-size", help="Images per optimiser step (paper: 16; gradient accumulation)."),
     micro_batch: Optional[int] = typer.Option(None, "--micro-batch", help="Images per forward pass (default 4)."),
@@ -100,7 +115,7 @@ def finetune(
         values["freeze_bn"] = False
     cfg = TrainConfig().with_flat(values, str(config) if config else "options")
     task = split_names(classes)
-    size = {k: v for k, v in (("min_size", min_size), ("max_size", max_size)) if v is not None}
+    size: dict[str, Any] = {k: v for k, v in (("min_size", min_size), ("max_size", max_size)) if v is not None}
     model_config = None
     if weights is None and arch is not None:
         model_config = default_config(arch, task or default_config(arch).class_names, frozen_bn=False, **size)
@@ -108,12 +123,23 @@ def finetune(
         model_config = default_config(arch or "r50", **size)
     srcs = [LabelSource.parse(s) for s in sources]
     vals = [LabelSource.parse(s) for s in (val or [])]
+    _check_out(out, overwrite, srcs + vals, [weights, config])
+
+    def interrupted() -> str:
+        if (out / "last.pt").is_file():
+            return f"{out / 'last.pt'} holds the last finished epoch; rerun with --resume to continue from it"
+        return f"no epoch had finished, nothing to resume in {out}; rerun the command to start again"
+
+    on_interrupt(interrupted)
 
     def on_start(info: dict[str, Any]) -> None:
         d = info["data"]
         console.print(f"training {info['model_config']['arch']} on {info['images']} images ({d['annotations']} labels, "
                       f"{d['instances']} instances, {d['with_class_probs']} soft targets, {d.get('ignore_regions', 0)} ignore regions), {info['steps_per_epoch']} steps/epoch "
                       f"x {cfg.epochs} epochs, accumulation {info['accumulation']}, {info['device']}")
+        if info.get("new_classes"):
+            console.print(f"[yellow]note:[/] classes new to the starting detector (their head rows start untrained): "
+                          f"{', '.join(info['new_classes'])}")
         if d["dropped_category"]:
             console.print(f"[yellow]dropped labels of classes outside the task:[/] {d['dropped_category']}")
 

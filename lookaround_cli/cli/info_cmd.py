@@ -53,7 +53,7 @@ def info(
             picked, problem, choice = {}, str(e), None
         table = Table(title=f"{reader.description}: {', '.join(map(str, path))}")
         for col in ("topic", "type", "count", "rate Hz", "encoding", "size", "frame", "ingest uses"):
-            table.add_column(col)
+            table.add_column(col, overflow="fold")  # wrap a long topic name, never cut it
         for t in sorted(topics, key=lambda t: t.name):
             rate = t.rate_hz
             size = f"{t.width}x{t.height}" if t.width else ""

@@ -8,7 +8,7 @@ from typing import Optional
 import typer
 from rich.table import Table
 
-from lookaround_cli.cli.app import app
+from lookaround_cli.cli.app import app, on_interrupt
 from lookaround_cli.cli.progress import console, progress_bar
 from lookaround_cli.config_file import apply_to_dataclass, load_config_file
 from lookaround_cli.errors import InputError
@@ -42,6 +42,7 @@ def ingest(
     pose_frame: Optional[str] = typer.Option(None, help="Body frame a PoseStamped topic gives the pose of (default: top of the camera's static TF chain)."),
     sync_tolerance: float = typer.Option(5.0, help="Max colour/depth stamp difference in ms."),
     tf_max_gap: Optional[float] = typer.Option(None, help="Do not interpolate across TF gaps longer than this (s)."),
+    static_tf_topic: Optional[list[str]] = typer.Option(None, "--static-tf-topic", help="A transform topic whose transforms are static (valid at every stamp) though its name lacks 'static'. Repeatable."),
     stride: int = typer.Option(1, min=1, help="Keep every n-th frame."),
     start: Optional[float] = typer.Option(None, help="Skip frames before this many seconds after the first image."),
     end: Optional[float] = typer.Option(None, help="Stop at this many seconds after the first image."),
@@ -77,7 +78,9 @@ def ingest(
     """Convert robot logs or RGB-D folders into a lookaround dataset."""
     from lookaround_cli.io.folder_reader import FolderOptions
     from lookaround_cli.io.ingest import IngestRequest, run_ingest
+    from lookaround_cli.io.output_dir import check_not_input
 
+    check_not_input(out, [*sources, intrinsics, topic_map, config])
     file_cfg = load_config_file(config, "ingest")
     topic_keys = {"rgb_topic": "rgb", "depth_topic": "depth", "info_topic": "info", "pose_source": "pose_source"}
     file_topics = TopicOverrides(**{v: file_cfg.pop(k) for k, v in topic_keys.items() if k in file_cfg})
@@ -87,7 +90,7 @@ def ingest(
     cli_log = dict(sync_tolerance_ms=sync_tolerance, stride=stride, start_s=start, end_s=end, max_frames=max_frames,
                    episode=episode, fixed_frame=fixed_frame, camera_frame=camera_frame, pose_frame=pose_frame,
                    tf_max_gap_s=tf_max_gap, undistort=not no_undistort, rgb_format=rgb_format,
-                   depth_png_level=depth_png_level, workers=workers)
+                   depth_png_level=depth_png_level, workers=workers, static_tf_topics=tuple(static_tf_topic or ()))
     defaults = LogIngestConfig()
     for k, v in cli_log.items():  # CLI wins over the file only where the user changed the default
         if v != getattr(defaults, k):
@@ -125,8 +128,11 @@ def ingest(
 
     req = IngestRequest(sources=list(sources), out=out, fmt=kind, overrides=overrides, log=log_cfg, folder=folder,
                         overwrite=overwrite, first_frame=first_frame, last_frame=last_frame)
+    on_interrupt(f"nothing was written to {out} (the partial output was removed"
+                 f"{'; the existing dataset there is unchanged' if Path(out).exists() else ''}); rerun the command to ingest again")
     with progress_bar("ingest") as update:
         result = run_ingest(req, progress=update)
+    on_interrupt(f"the dataset {result.out} is complete; only the summary or the pose check was cut short")
     _print_summary(result)
     if check_poses:
         from lookaround_cli.geometry.consistency import check_pose_consistency
@@ -139,6 +145,8 @@ def ingest(
 def _print_summary(result) -> None:
     s = result.stats
     t = Table(title=f"ingest → {result.out}", show_header=False)
+    t.add_column("item")
+    t.add_column("value", overflow="fold")
     for note in result.notes:
         t.add_row("source", note)
     t.add_row("frames written", str(s.get("written")))
@@ -149,6 +157,13 @@ def _print_summary(result) -> None:
     t.add_row("path length", f"{s.get('path_length_m', 0):.2f} m")
     if s.get("depth_min_m") is not None:
         t.add_row("depth range", f"{s['depth_min_m']:.2f} – {s['depth_max_m']:.2f} m (median {s.get('depth_median_m') or 0:.2f} m)")
-    for w in s.get("warnings", []) or []:
-        t.add_row("[yellow]warning[/]", w)
     console.print(t)
+    for w in s.get("warnings", []) or []:
+        console.print(f"[yellow]warning:[/] {w}", highlight=False, soft_wrap=True)
+    # The checks `lookaround info` makes (depth scale, static poses, gaps...), said now, not later.
+    from lookaround_cli.io.dataset import Dataset
+    from lookaround_cli.io.dataset_info import dataset_warnings, summarize_dataset
+
+    for w in dataset_warnings(summarize_dataset(Dataset(result.out))):
+        if w not in (s.get("warnings") or []):
+            console.print(f"[yellow]warning:[/] {w}", highlight=False, soft_wrap=True)

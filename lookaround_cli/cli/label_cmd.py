@@ -15,9 +15,9 @@ from lookaround_cli.errors import InputError
 @app.command(no_args_is_help=True)
 def label(
     dataset: Path = typer.Argument(..., help="The dataset folder."),
-    detections: str = typer.Option(..., "--detections", "-d",
+    detections: Optional[str] = typer.Option(None, "--detections", "-d",
                                    help="Detection cache name under DATASET/detections/, or 'gt' (ground-truth masks) "
-                                        "or 'gt-noisy[:SEED]' (with view-dependent class noise)."),
+                                        "or 'gt-noisy[:SEED]' (with view-dependent class noise). Required unless --export-only."),
     method: str = typer.Option("reconciliation", "--method", "-m", help="reconciliation (ours) | seal | self-training."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output COCO JSON (default DATASET/labels/METHOD.json; "
                                                                "a relative path is relative to the working directory)."),
@@ -41,6 +41,11 @@ def label(
         help="Write the unlabelled detections scoring from this up to the method's threshold as ignore regions "
              "(crowd boxes fine-tuning trains neither as object nor as background; our addition; default 0.1)."),
     no_ignore: bool = typer.Option(False, "--no-ignore", help="Write no ignore regions (the paper's labels)."),
+    classes: Optional[str] = typer.Option(None, "--classes", help="Task classes (names, comma-separated, or a file); must be the detections' classes; for gt sources, the ground-truth classes to label."),
+    export: Optional[str] = typer.Option(None, "--export", help="Also write the labels as a training set: yolo (Ultralytics YOLO-seg folder + data.yaml) or coco (images + annotations/instances_{train,val}.json)."),
+    export_dir: Optional[Path] = typer.Option(None, "--export-dir", help="Export folder (default DATASET/exports/OUT_STEM-FORMAT)."),
+    val_fraction: float = typer.Option(0.1, "--val-fraction", min=0.0, max=0.99, help="Export: share of each episode's last frames that go to val (0: none)."),
+    export_only: bool = typer.Option(False, "--export-only", help="Export the existing labels (--out or the default) without labelling again."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace an existing output."),
 ) -> None:
     """Turn detections into 3D-consistent pseudo-labels (COCO JSON) through the semantic voxel map."""
@@ -50,8 +55,23 @@ def label(
     from lookaround_cli.labeling.pipeline import run_label
 
     ds = Dataset(dataset)
+    if export_only:
+        _export(ds.root, out.resolve() if out is not None else ds.root / "labels" / f"{method}.json", export, export_dir,
+                val_fraction, overwrite)
+        return
+    if detections is None:
+        raise InputError("--detections NAME is required (a detection cache, gt or gt-noisy), unless --export-only")
+    if export is not None:
+        from lookaround_cli.labeling.export import EXPORTERS
+
+        if export not in EXPORTERS:
+            raise InputError(f"--export {export}: choose one of {', '.join(EXPORTERS)}")
     cfg = load_label_config(config)
     changes: dict = {"method": method}
+    if classes is not None:
+        from lookaround_cli.classes import parse_class_list
+
+        changes["classes"] = list(parse_class_list(classes) or ()) or None
     if no_artefacts:
         changes["artefacts"] = False
     if merge_codetected is not None:
@@ -69,6 +89,12 @@ def label(
     cfg = cfg.updated(changes, "--method/--no-artefacts/--merge-codetected/--min-view-support/--min-label-score/--ignore-from")
     # A path the user types is relative to the working directory; the default lives in the dataset.
     out_path = out.resolve() if out is not None else ds.root / "labels" / f"{cfg.method}.json"
+    from lookaround_cli.io.output_dir import check_not_input
+
+    ds_inputs = [ds.root / n for n in ("dataset.json", "frames.jsonl", "rgb", "depth", "annotations", "detections")]
+    check_not_input(out_path, [*ds_inputs, config], "--out")
+    if artefacts is not None:
+        check_not_input(artefacts, [ds.root, *ds_inputs, out_path, config], "--artefacts", inside_ok=[ds.root])
     with progress_bar("label", unit="frames") as update:
         stage = {"name": None}
 
@@ -81,7 +107,21 @@ def label(
     for t in res.summary.tables():
         console.print(t)
     for n in res.summary.notes:
-        console.print(f"[yellow]note:[/] {n}")
+        console.print(f"[yellow]note:[/] {n}", highlight=False, soft_wrap=True)
     console.print(f"wrote {res.out} ({res.summary.labels} labels), summary {res.summary_path}")
     if res.artefacts_dir is not None:
         console.print(f"artefacts in {res.artefacts_dir}")
+    if export is not None:
+        _export(ds.root, res.out, export, export_dir, val_fraction, overwrite)
+
+
+def _export(ds_root: Path, labels: Path, fmt: Optional[str], out: Optional[Path], val_fraction: float, overwrite: bool) -> None:
+    """``--export``: write the label file ``labels`` in a trainer's layout and say what was written."""
+    from lookaround_cli.labeling.export import export_labels
+
+    if fmt is None:
+        raise InputError("--export-only needs --export yolo|coco")
+    rep = export_labels(ds_root, labels, fmt, out.resolve() if out is not None else None, val_fraction, overwrite)
+    parts = ", ".join(f"{k} {rep.images[k]} images / {rep.objects[k]} objects" for k in rep.images)
+    extra = f"; {rep.ignored} ignore regions {'left out' if fmt == 'yolo' else 'kept as crowd'}" if rep.ignored else ""
+    console.print(f"exported {labels.name} as {fmt} to {rep.out} ({parts}{extra}): {', '.join(str(f) for f in rep.files)}")

@@ -2,13 +2,28 @@
 
 from __future__ import annotations
 
+import os
 from contextlib import contextmanager
 from typing import Callable, Iterator
 
 from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 
-console = Console(stderr=True)
+#: Width of output to a file or pipe (a log, CI) when COLUMNS is not set: rich's default of 80
+#: cut tables short (``/camer...``). Wider tables wrap their cells (the CLI's tables fold long
+#: values rather than cut them).
+LOG_WIDTH = 200
+
+
+def make_console() -> Console:
+    """A rich console on stderr: the terminal's width, or :data:`LOG_WIDTH` (or ``$COLUMNS``) without one."""
+    con = Console(stderr=True)
+    if not con.is_terminal and not os.environ.get("COLUMNS"):
+        con.width = LOG_WIDTH
+    return con
+
+
+console = make_console()
 
 
 @contextmanager

@@ -31,6 +31,12 @@ def _sim_config(seed: int, no_noise: bool, width: int, height: int, hfov: Option
                      depth_noise=False if no_depth_noise else None, shadows=shadows, seed=seed)
 
 
+def _not_input(out: Path, *inputs: Optional[Path]) -> None:
+    from lookaround_cli.io.output_dir import check_not_input
+
+    check_not_input(out, inputs)
+
+
 def _load_scene(path: Path):
     from lookaround_cli.sim.scene import Scene
 
@@ -48,7 +54,7 @@ def _summary_table(title: str, rows: dict) -> None:
 def scene_cmd(
     out: Path = typer.Option(..., "--out", "-o", help="Output scene folder."),
     seed: int = typer.Option(0, help="Random seed (same seed and style = same scene)."),
-    style: str = typer.Option("source", help="Style family: source, target, shifted (source colours, target shapes, light, camera and noise), mild (source scenes, target light, camera and noise) or plain."),
+    style: str = typer.Option("source", help="Style family: source, target, shifted (source colours, target shapes, light, camera and noise), mild (source scenes, target light, camera and noise), plain, or the view-dependent family viewdep-source / viewdep-target."),
     rooms: Optional[int] = typer.Option(None, min=1, max=8, help="Number of rooms (default: the style's range)."),
     overwrite: bool = typer.Option(False, help="Replace an existing folder."),
 ) -> None:
@@ -80,6 +86,7 @@ def import_cmd(
 
     if scale <= 0:
         raise InputError(f"--scale must be positive, got {scale}")
+    _not_input(out, mesh, labels, classes)
     scene = load_user_mesh(mesh, UserMeshOptions(labels, classes, label_property, up_axis, scale, floor_z, style))
     scene.save(out, overwrite=overwrite, topdown=render_topdown(scene).image)
     _summary_table(f"scene → {out}", scene.summary())
@@ -120,6 +127,7 @@ def record_cmd(
     """Drive the agent with a goal policy and record a robot log with ground truth."""
     from lookaround_cli.sim.recorder import RecordConfig, record
 
+    _not_input(out, scene)
     sc = _load_scene(scene)
     scfg = _sim_config(seed, no_noise, width, height, hfov, camera_height, pitch, actuation_noise, turn_deg, shadows, no_depth_noise)
     cfg = RecordConfig(steps=steps, policy=policy, goal_interval=goal_interval, fmt=fmt, compressed=compressed,
@@ -150,11 +158,40 @@ def testset_cmd(
     """Sample random navigable viewpoints with varied headings and write a dataset with ground truth."""
     from lookaround_cli.sim.recorder import write_testset
 
+    _not_input(out, scene)
     sc = _load_scene(scene)
     scfg = _sim_config(seed, no_noise, width, height, hfov, camera_height, pitch, False, 30.0, None, no_depth_noise)
     with progress_bar("testset", unit="views") as update:
         s = write_testset(sc, out, n, scfg, min_objects, overwrite, progress=update)
     _summary_table(f"testset → {s.out}", {"views": s.frames, "ground-truth masks": s.annotations, "per class": s.per_class})
+
+
+@sim_app.command("photos")
+def photos_cmd(
+    scene: Path = typer.Argument(..., help="Scene folder (a generated scene: object fronts are needed)."),
+    out: Path = typer.Option(..., "--out", "-o", help="Output dataset folder."),
+    n: int = typer.Option(100, "--n", min=1, help="Number of photo-like views."),
+    seed: int = typer.Option(0, help="Seed of viewpoints and noise."),
+    eye_height: tuple[float, float] = typer.Option((1.45, 1.75), help="Camera height range in metres (a standing person)."),
+    hfov: float = typer.Option(65.0, help="Horizontal field of view in degrees (a phone camera)."),
+    max_angle: float = typer.Option(50.0, help="Largest angle to the object's front in degrees (45 = three-quarter view)."),
+    fill: tuple[float, float] = typer.Option((0.25, 0.95), help="Range of the object's share of the image (larger of width and height)."),
+    min_visible: float = typer.Option(0.85, help="Smallest visible fraction of the object's silhouette (unoccluded)."),
+    no_noise: bool = typer.Option(False, "--no-noise", help="Noise-free colour and depth."),
+    width: int = typer.Option(320, help="Image width (px)."),
+    height: int = typer.Option(240, help="Image height (px)."),
+    overwrite: bool = typer.Option(False, help="Replace an existing output."),
+) -> None:
+    """Photo-like views (eye height, front or three-quarter, untruncated, unoccluded), as internet photos are: a detector's pretraining data."""
+    from lookaround_cli.sim.photo_views import PhotoViewConfig, write_photoset
+
+    sc = _load_scene(scene)
+    scfg = _sim_config(seed, no_noise, width, height, hfov, None, None, False, 30.0, None)
+    cfg = PhotoViewConfig(eye_height_m=(eye_height[0], eye_height[1]), hfov_deg=hfov, max_front_angle_deg=max_angle, fill=(fill[0], fill[1]),
+                          min_visible=min_visible)
+    with progress_bar("photos", unit="views") as update:
+        s = write_photoset(sc, out, n, cfg, scfg, overwrite=overwrite, progress=update)
+    _summary_table(f"photos → {s['out']}", {"views": s["frames"], "ground-truth masks": s["annotations"], "subjects": s["subjects"]})
 
 
 @sim_app.command("render")
@@ -172,6 +209,7 @@ def render_cmd(
     from lookaround_cli.sim.recorder import sample_viewpoints
     from lookaround_cli.sim.simulator import Simulator
 
+    _not_input(out, scene)
     sc = _load_scene(scene)
     sim = Simulator(sc, _sim_config(seed, no_noise, width, height, None, None, None, False, 30.0, None))
     import numpy as np

@@ -78,7 +78,7 @@ def _encode_chunk(frames: list[FrameDetections], indices: list[int]) -> bytes:
     def cat(arrs: list[np.ndarray], shape: tuple[int, ...], dtype: Any) -> np.ndarray:
         return np.concatenate(arrs).astype(dtype) if arrs else np.zeros(shape, dtype)
 
-    arrays = dict(
+    arrays: dict[str, Any] = dict(
         frame_index=np.asarray(indices, np.int64), offsets=offsets,
         boxes=cat([d.boxes if d.boxes is not None else np.zeros((len(d), 4)) for d in dets], (0, 4), np.float32),
         scores=cat([d.scores for d in dets], (0,), np.float32),
@@ -121,11 +121,13 @@ class DetectionCache:
         root: the cache folder.
         meta: its ``meta.json``.
         frames_run: frames the detector ran on in the call that returned this object (0: all cached).
+        frames_resumed: frames an interrupted earlier run had already done, reused by this call.
     """
 
     root: Path
     meta: dict[str, Any]
     frames_run: int = 0
+    frames_resumed: int = 0
 
     @staticmethod
     def open(dataset: Dataset | Path | str, name: str, allow_incomplete: bool = False) -> "DetectionCache":
@@ -243,6 +245,9 @@ def run_detection(dataset: Dataset, name: str, detector: Any, overwrite: bool = 
     chunk = int(detector.config.chunk_size)
     meta_path = root / "meta.json"
     if root.exists() and overwrite:
+        if not meta_path.is_file() and any(root.iterdir()):
+            raise OutputExistsError(f"{root}: holds files that are not lookaround detections (no meta.json); "
+                                    "refusing to replace it: choose another --detector name")
         shutil.rmtree(root)
     elif meta_path.is_file():
         old = json.loads(meta_path.read_text())
@@ -266,6 +271,7 @@ def run_detection(dataset: Dataset, name: str, detector: Any, overwrite: bool = 
     cache = DetectionCache(root, meta)
     todo = [s for s in range(0, n, chunk) if not cache.chunk_path(s).is_file()]
     done = n - sum(min(chunk, n - s) for s in todo)
+    resumed = done
     if progress:
         progress(done, n)
     t0 = time.perf_counter()
@@ -295,4 +301,53 @@ def run_detection(dataset: Dataset, name: str, detector: Any, overwrite: bool = 
                       "frames_per_s": round(frames_run / elapsed, 3) if elapsed > 0 and frames_run else None,
                       "device": str(detector.device)}
     write_json_atomic(meta_path, meta)
-    return DetectionCache(root, meta, frames_run)
+    return DetectionCache(root, meta, frames_run, resumed)
+
+
+def write_cache(dataset: Dataset, name: str, meta: dict[str, Any], frames: Callable[[int], FrameDetections],
+                chunk_size: int = 64, overwrite: bool = False,
+                progress: Callable[[int, int], None] | None = None) -> DetectionCache:
+    """Write detections computed elsewhere (e.g. imported from a file) as the cache ``DATASET/detections/NAME``.
+
+    Args:
+        dataset: the dataset.
+        name: cache name.
+        meta: identity of the detections: ``key`` (same key = same content: an existing complete
+            cache with it is returned as is), ``detector``, ``class_names`` and any extra fields.
+        frames: ``frames(i)`` gives the detections of dataset frame ``i``.
+        chunk_size: frames per chunk file.
+        overwrite: replace a cache of that name with another key.
+        progress: ``update(done_frames, total_frames)``.
+
+    Raises:
+        OutputExistsError: a cache of that name exists with another key and ``overwrite`` is false.
+    """
+    root = cache_dir(dataset, name)
+    meta_path = root / "meta.json"
+    n = len(dataset)
+    if meta_path.is_file() and not overwrite:
+        old = json.loads(meta_path.read_text())
+        if old.get("key") == meta["key"] and old.get("complete") and int(old.get("frame_count", -1)) == n:
+            if progress:
+                progress(n, n)
+            return DetectionCache(root, old, 0)
+        raise OutputExistsError(f"{root}: detections {name!r} exist and were made from other inputs; "
+                                "pass --overwrite to replace them or choose another --detector name")
+    if root.exists():
+        shutil.rmtree(root)
+    (root / "chunks").mkdir(parents=True, exist_ok=True)
+    full: dict[str, Any] = {"format": FORMAT, "version": VERSION, "name": name, **meta, "frame_count": n,
+                            "chunk_size": int(chunk_size), "feature_dim": int(meta.get("feature_dim", 0)), "complete": False,
+                            "created_by": f"lookaround {__version__}",
+                            "created_at": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")}
+    write_json_atomic(meta_path, full)
+    cache = DetectionCache(root, full)
+    for start in range(0, n, chunk_size):
+        idx = list(range(start, min(start + chunk_size, n)))
+        dets = [frames(i) for i in idx]
+        write_bytes_atomic(cache.chunk_path(start), _encode_chunk(dets, idx))
+        if progress:
+            progress(idx[-1] + 1, n)
+    full["complete"] = True
+    write_json_atomic(meta_path, full)
+    return DetectionCache(root, full, n)

@@ -54,6 +54,45 @@ def save_checkpoint(path: Path | str, payload: dict[str, Any]) -> Path:
     return Path(path)
 
 
+#: First bytes of the files ``torch.save`` writes: a zip archive (since torch 1.6), or the legacy
+#: format's pickled magic number (protocol 2).
+_TORCH_MAGIC = (b"PK\x03\x04", b"\x80\x02")
+
+
+def torch_load_safe(path: Path | str, what: str = "checkpoint") -> Any:
+    """``torch.load`` with ``weights_only=True``, every failure as one line that says what the file is.
+
+    Never suggests ``weights_only=False`` (torch's advice): loading arbitrary pickles runs code.
+
+    Args:
+        path: the file.
+        what: what the file should be, for messages ("checkpoint", "goal policy").
+
+    Raises:
+        InputError: missing or empty file, not a torch file at all, damaged, or one that holds
+            Python objects beyond tensors and plain containers.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: {what} not found")
+    with open(path, "rb") as f:
+        head = f.read(4)
+    if not head:
+        raise InputError(f"{path}: file is empty, not a torch {what}")
+    if not head.startswith(_TORCH_MAGIC):
+        raise InputError(f"{path}: not a torch {what} (a file written by torch.save starts with a zip or pickle header; "
+                         f"this one starts with {head!r})")
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # noqa: BLE001 - zip, pickle and torch errors of many kinds: all a bad input file
+        text = str(e)
+        if "Unsupported global" in text:
+            glob = next((ln.split("GLOBAL", 1)[1].split()[0] for ln in text.splitlines() if "GLOBAL" in ln), "a Python class")
+            raise InputError(f"{path}: the {what} holds Python objects beyond tensors ({glob}), which are not loaded (unpickling "
+                             "them could run code); save the weights alone: torch.save(model.state_dict(), PATH)") from None
+        raise InputError(f"{path}: damaged or truncated torch {what} ({type(e).__name__}); copy it again or re-save it") from None
+
+
 def read_checkpoint(path: Path | str) -> dict[str, Any]:
     """Load a checkpoint file safely (tensors and plain containers only).
 
@@ -61,19 +100,7 @@ def read_checkpoint(path: Path | str) -> dict[str, Any]:
         InputError: missing/unreadable file, or one that needs unsafe unpickling.
     """
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: checkpoint not found")
-    try:
-        obj = torch.load(path, map_location="cpu", weights_only=True)
-    except (RuntimeError, EOFError, OSError) as e:
-        msg = str(e).splitlines()[0] if str(e) else type(e).__name__
-        if "weights_only" in str(e) or "Unsupported global" in str(e):
-            raise InputError(f"{path}: the checkpoint holds Python objects beyond tensors and cannot be loaded safely; "
-                             "re-save just the weights with torch.save(model.state_dict(), PATH)") from None
-        raise InputError(f"{path}: not a readable torch checkpoint ({msg})") from None
-    except Exception as e:  # pickle errors of many kinds
-        raise InputError(f"{path}: cannot be loaded safely ({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}); "
-                         "re-save just the weights with torch.save(model.state_dict(), PATH)") from None
+    obj = torch_load_safe(path, "checkpoint")
     if not isinstance(obj, dict):
         raise InputError(f"{path}: expected a dict (state_dict or lookaround checkpoint), got {type(obj).__name__}")
     return obj
@@ -224,14 +251,14 @@ def build_from_weights(loaded: LoadedWeights, loss_config: LossConfig | None = N
     if overrides:
         cfg = cfg.replace(**overrides)
     if class_names is not None and tuple(class_names) != cfg.class_names:
-        cmap = ClassMap.from_names(cfg.class_names, tuple(class_names))
+        cmap = ClassMap.from_names(cfg.class_names, tuple(class_names), require_match=False)
         cfg = cfg.replace(class_names=tuple(class_names))
         model = build_detector(cfg, loss_config)
         state = subset_class_heads(state, cmap, model.state_dict())
     else:
         model = build_detector(cfg, loss_config)
     load_model_weights(model, state, loaded.source)
-    model.model_config = cfg  # type: ignore[assignment]
+    model.model_config = cfg
     return model.eval()
 
 

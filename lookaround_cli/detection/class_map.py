@@ -29,6 +29,19 @@ def normalise_name(name: str) -> str:
     return " ".join(name.replace("_", " ").replace("-", " ").lower().split())
 
 
+def synonyms(name: str, aliases: dict[str, tuple[str, ...]] | None = None) -> tuple[str, ...]:
+    """Normalised other spellings of a class name, both ways: ``"sofa"`` -> ``("couch",)``,
+    ``"couch"`` -> ``("sofa",)``, ``"table"`` -> ``("dining table", "diningtable")``."""
+    aliases = DEFAULT_ALIASES if aliases is None else aliases
+    n = normalise_name(name)
+    out: list[str] = []
+    for key, alts in aliases.items():
+        group = [normalise_name(key)] + [normalise_name(a) for a in alts]
+        if n in group:
+            out.extend(g for g in group if g != n and g not in out)
+    return tuple(out)
+
+
 @dataclass(frozen=True)
 class ClassMap:
     """Map from source labels ``0..S`` to task labels ``0..K`` (-1: dropped).
@@ -55,23 +68,26 @@ class ClassMap:
 
     @staticmethod
     def from_names(source_names: tuple[str, ...] | list[str], task_names: tuple[str, ...] | list[str] = DEFAULT_TASK_CLASSES,
-                   aliases: dict[str, tuple[str, ...]] | None = None) -> "ClassMap":
+                   aliases: dict[str, tuple[str, ...]] | None = None, require_match: bool = True) -> "ClassMap":
         """Match task classes to source classes by (normalised) name, then by alias.
 
         Args:
             source_names: the detector's class names (label 1..S).
             task_names: the task classes (label 1..K).
             aliases: extra spellings per task class (default :data:`DEFAULT_ALIASES`).
+            require_match: refuse a map in which no task class matches a source class (false for
+                fine-tuning to new classes: their head rows start from the new model's initialisation).
 
         Raises:
-            InputError: when no task class matches, or one source class would feed two task classes.
+            InputError: when no task class matches (and ``require_match``), or one source class would
+                feed two task classes.
         """
         aliases = DEFAULT_ALIASES if aliases is None else aliases
         src = [normalise_name(n) for n in source_names]
         index = np.full(len(src) + 1, -1, np.int64)
         index[0] = 0
         for k, task in enumerate(task_names, start=1):
-            wanted = [normalise_name(task)] + [normalise_name(a) for a in aliases.get(task, aliases.get(normalise_name(task), ()))]
+            wanted = [normalise_name(task), *synonyms(task, aliases)]
             hits = [s + 1 for s, n in enumerate(src) if n == wanted[0]]
             if not hits:
                 hits = [s + 1 for s, n in enumerate(src) if n in wanted[1:]]
@@ -80,7 +96,7 @@ class ClassMap:
                     raise InputError(f"class map: detector class {source_names[h - 1]!r} matches task classes "
                                      f"{task_names[index[h] - 1]!r} and {task!r}; pass an explicit class map")
                 index[h] = k
-        if not np.any(index[1:] > 0):
+        if require_match and not np.any(index[1:] > 0):
             raise InputError(f"class map: none of the task classes ({', '.join(task_names)}) is among the detector's "
                              f"classes ({', '.join(source_names[:12])}{', ...' if len(source_names) > 12 else ''})")
         return ClassMap(tuple(source_names), tuple(task_names), index)

@@ -24,7 +24,7 @@ outside the module tree, so checkpoints and state dicts are unchanged.
 from __future__ import annotations
 
 import copy
-from typing import Any
+from typing import Any, cast
 
 import torch
 import torch.nn.functional as F
@@ -39,7 +39,8 @@ class Teacher:
     """
 
     def __init__(self, model: nn.Module) -> None:
-        self.model = copy.deepcopy(model).eval()
+        # Any: a torchvision detector, whose submodules (backbone, roi_heads) nn.Module cannot type
+        self.model: Any = copy.deepcopy(model).eval()
         for p in self.model.parameters():
             p.requires_grad_(False)
         self.features: dict[str, torch.Tensor] | None = None
@@ -56,7 +57,7 @@ class Teacher:
                 self.features = None
 
         self.detach()
-        self._handle = student.backbone.register_forward_pre_hook(hook)
+        self._handle = cast(nn.Module, student.backbone).register_forward_pre_hook(hook)
         self._heads = student.roi_heads
         self._heads.teacher = self
         return self

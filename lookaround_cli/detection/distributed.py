@@ -47,6 +47,7 @@ def init_distributed() -> DistInfo:
 
 
 def barrier(info: DistInfo) -> None:
+    """Wait for every rank (nothing without DDP)."""
     if info.enabled and dist.is_initialized():
         dist.barrier()
 
@@ -61,5 +62,6 @@ def all_reduce_mean(value: float, info: DistInfo, device: torch.device) -> float
 
 
 def shutdown(info: DistInfo) -> None:
+    """End the process group started by DDP (nothing without it)."""
     if info.enabled and dist.is_initialized():
         dist.destroy_process_group()

@@ -32,7 +32,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -265,13 +265,36 @@ def _make_model(init_weights: str | Path | None, model_config: ModelConfig | Non
     src_names = loaded.model_config.class_names
     if class_names is None:
         class_names = DEFAULT_TASK_CLASSES if len(src_names) >= 80 else src_names
+    from lookaround_cli.detection.class_map import ClassMap
+
+    new_classes = ClassMap.from_names(src_names, tuple(class_names), require_match=False).missing_task_classes()
     overrides = {"frozen_bn": True} if config.freeze_bn else {}
     if model_config is not None:
         overrides.update({k: v for k, v in model_config.to_dict().items()
                           if k in ("min_size", "max_size") and v != getattr(loaded.model_config, k)})
     torch.manual_seed(config.seed)
     model = build_from_weights(loaded, config.losses, tuple(class_names), overrides)
-    return model, model.model_config, {"weights": str(init_weights), "sha256": loaded.sha256, "source_classes": list(src_names)}
+    return model, cast(ModelConfig, model.model_config), {"weights": str(init_weights), "sha256": loaded.sha256, "source_classes": list(src_names),
+                                       "new_classes": new_classes}
+
+
+def labels_class_names(sources: list[LabelSource]) -> tuple[str, ...] | None:
+    """The class list the training labels share (category names in id order), or None when the
+    files disagree or look like a full COCO label space (80 or more categories).
+
+    So a detector fine-tuned on labels made for the user's classes learns those classes, whatever
+    classes it started with.
+    """
+    from lookaround_cli.io import coco as coco_io
+
+    names: tuple[str, ...] | None = None
+    for s in sources:
+        coco = coco_io.load_coco(s.labels_path())
+        these = tuple(str(c["name"]) for c in sorted(coco.get("categories", []), key=lambda c: int(c["id"])))
+        if not these or len(these) >= 80 or (names is not None and these != names):
+            return None
+        names = these
+    return names
 
 
 def _teacher(model: nn.Module, resumed: bool, init_meta: dict[str, Any], cfg: ModelConfig, config: TrainConfig,
@@ -342,6 +365,8 @@ def train(sources: list[LabelSource], out_dir: Path | str, config: TrainConfig =
         load_model_weights(model, state["model"], str(last_path))
         init_meta = state.get("init", {})
     else:
+        if class_names is None and init_weights is not None:
+            class_names = labels_class_names(sources)
         model, cfg, init_meta = _make_model(init_weights, model_config, class_names, config, arch)
     teacher = _teacher(model, state is not None, init_meta, cfg, config, arch)
     config_json = {**to_jsonable(config), "sources": [to_jsonable(dataclasses.asdict(s)) for s in sources],
@@ -398,10 +423,11 @@ def train(sources: list[LabelSource], out_dir: Path | str, config: TrainConfig =
                                                 "accumulation": accum, "steps_per_epoch": steps_per_epoch})
     if on_start and info.is_main:
         on_start({"images": len(data), "steps_per_epoch": steps_per_epoch, "total_steps": total_steps,
+                  "new_classes": list(init_meta.get("new_classes", [])),
                   "accumulation": accum, "start_epoch": start_epoch, "step": step, "data": data.report.to_dict(),
                   "device": str(device), "model_config": cfg.to_dict()})
     autocast = (lambda: torch.autocast(device.type, dtype=torch.bfloat16)) if config.precision == "bf16" else contextlib.nullcontext
-    roi = _unwrap(net).roi_heads
+    roi: Any = _unwrap(net).roi_heads  # the project's RoIHeads (roi_heads.py), with last_terms
     t_run, imgs_run = 0.0, 0
     stopped = False
     epochs_done = start_epoch
@@ -425,7 +451,7 @@ def train(sources: list[LabelSource], out_dir: Path | str, config: TrainConfig =
             group_start = (mi // accum) * accum
             in_group = min(accum, n_micro - group_start)
             last_of_group = (mi + 1 - group_start) == in_group
-            sync = contextlib.nullcontext() if (last_of_group or not info.enabled) else net.no_sync()
+            sync = contextlib.nullcontext() if (last_of_group or not info.enabled) else cast(nn.parallel.DistributedDataParallel, net).no_sync()
             with sync:
                 with autocast():
                     losses = net(images, targets)

@@ -71,7 +71,7 @@ class IgnoreAwareTransform(GeneralizedRCNNTransform):
         new.__dict__.update(stock.__dict__)
         return new
 
-    def resize(self, image: torch.Tensor, target: dict[str, torch.Tensor] | None = None):  # type: ignore[override]
+    def resize(self, image: torch.Tensor, target: dict[str, torch.Tensor] | None = None):
         size = image.shape[-2:]
         image, target = super().resize(image, target)
         if target is not None and IGNORE_KEY in target:
@@ -106,7 +106,7 @@ class IgnoreAwareRPN(RegionProposalNetwork):
         """See :func:`inside_ignore` (None: the stock RPN)."""
         return self._heads[0].loss_config.ignore_iof
 
-    def assign_targets_to_anchors(self, anchors, targets):  # type: ignore[override]
+    def assign_targets_to_anchors(self, anchors, targets):
         labels, matched = super().assign_targets_to_anchors(anchors, targets)
         iof = self.ignore_iof
         if iof:

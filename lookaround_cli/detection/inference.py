@@ -9,7 +9,7 @@ from __future__ import annotations
 import contextlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Iterator
+from typing import Any, Iterator, cast
 
 import numpy as np
 import torch
@@ -130,7 +130,7 @@ class Detector:
         if config.threads:
             torch.set_num_threads(int(config.threads))
         if config.score_thresh is not None:
-            model.roi_heads.score_thresh = float(config.score_thresh)
+            cast(Any, model.roi_heads).score_thresh = float(config.score_thresh)
         model = model.eval().to(self.device)
         if self.channels_last:
             model = model.to(memory_format=torch.channels_last)

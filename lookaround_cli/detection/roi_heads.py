@@ -126,7 +126,7 @@ class ProbRoIHeads(RoIHeads):
         return all_boxes, all_scores, all_labels, all_index, all_probs
 
     # ------------------------------------------------------------------ training
-    def select_training_samples(self, proposals, targets):  # type: ignore[override]
+    def select_training_samples(self, proposals, targets):
         # the stock sampler calls assign_targets_to_proposals with boxes and labels only
         self._ignore = [t.get(IGNORE_KEY) for t in targets]
         try:
@@ -134,7 +134,7 @@ class ProbRoIHeads(RoIHeads):
         finally:
             self._ignore = None
 
-    def assign_targets_to_proposals(self, proposals, gt_boxes, gt_labels):  # type: ignore[override]
+    def assign_targets_to_proposals(self, proposals, gt_boxes, gt_labels):
         matched_idxs, labels = super().assign_targets_to_proposals(proposals, gt_boxes, gt_labels)
         iof = self.loss_config.ignore_iof
         if self._ignore is not None and iof:

@@ -49,7 +49,9 @@ class LabelSource:
         if ":" in spec and not Path(spec).exists():
             ds, lab = spec.rsplit(":", 1)
             lab_p = Path(lab)
-            if not lab_p.is_absolute() and not lab_p.exists():
+            # Relative to DATASET first (as documented); a path relative to the working directory
+            # is accepted only when the dataset has no such file.
+            if not lab_p.is_absolute() and ((Path(ds) / lab_p).exists() or not lab_p.exists()):
                 lab_p = Path(ds) / lab_p
             return LabelSource(Path(ds), lab_p)
         return LabelSource(Path(spec), None)
@@ -116,6 +118,48 @@ def _category_map(coco: dict, task_names: tuple[str, ...], where: str) -> tuple[
     return {int(c["id"]): int(cmap.index[i + 1]) for i, c in enumerate(cats)}, cmap
 
 
+def check_labels_match(coco: dict, ds: Dataset, where: Path | str) -> None:
+    """Check COCO labels against the dataset they are for, before any training starts.
+
+    Besides the COCO structure (``io.coco.validate_coco``: unique image ids, annotations on listed
+    images and categories), every image must name a file of the dataset with the size of that
+    frame's camera, and a mask (RLE) must have its image's size.
+
+    Args:
+        coco: the labels (COCO dict).
+        ds: the dataset.
+        where: the labels file, for messages.
+
+    Raises:
+        InputError: naming the labels file, the image or annotation and what is wrong.
+    """
+    coco_io.validate_coco(coco, str(where))
+    by_file = {r.rgb: ds.cameras[r.camera] for r in ds.records}
+    sizes: dict[int, tuple[int, int]] = {}
+    for im in coco["images"]:
+        try:
+            iid, fn, w, h = int(im["id"]), str(im["file_name"]), int(im["width"]), int(im["height"])
+        except (KeyError, TypeError, ValueError):
+            raise InputError(f"{where}: image entry {im!r:.80} lacks id, file_name, width or height") from None
+        sizes[iid] = (w, h)
+        cam = by_file.get(fn)
+        if cam is None:
+            if not (ds.root / fn).is_file():
+                raise InputError(f"{where}: image {fn!r} (id {iid}) is not a frame of the dataset {ds.root}: "
+                                 "labels made for another dataset? relabel this one (`lookaround label`)")
+            continue
+        if (cam.width, cam.height) != (w, h):
+            raise InputError(f"{where}: image {fn!r} (id {iid}) is {cam.width}x{cam.height} in the dataset {ds.root}, "
+                             f"the labels say {w}x{h}: labels made for another image size; relabel this dataset "
+                             "(`lookaround label`)")
+    for a in coco["annotations"]:
+        seg = a.get("segmentation")
+        w, h = sizes[int(a["image_id"])]
+        if isinstance(seg, dict) and "size" in seg and [int(v) for v in seg["size"]] != [h, w]:
+            raise InputError(f"{where}: annotation {a.get('id')} has a mask of {seg['size'][1]}x{seg['size'][0]} on image "
+                             f"id {a['image_id']} of {w}x{h}: labels made for another image size")
+
+
 class LabelledFrames(torch.utils.data.Dataset):
     """Images and labels of several :class:`LabelSource`, in the task class space.
 
@@ -156,6 +200,7 @@ class LabelledFrames(torch.utils.data.Dataset):
             by_image: dict[int, list[dict]] = {}
             for a in coco.get("annotations", []):
                 by_image.setdefault(int(a["image_id"]), []).append(a)
+            check_labels_match(coco, ds, lp)
             for im in coco.get("images", []):
                 path = ds.root / im["file_name"]
                 if not path.is_file():

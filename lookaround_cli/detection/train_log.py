@@ -103,7 +103,8 @@ def _smooth(y: "Any", win: int) -> "Any":
 def plot_metrics(out_dir: Path | str, path: Path | str | None = None) -> Path | None:
     """Loss curves (each term, smoothed) against optimiser steps, plus validation mAP@50 if any,
     from ``out_dir/metrics.jsonl`` and ``epochs.jsonl``; written to ``path`` (default
-    ``out_dir/loss_curve.png``). Returns the path, or None when there are no steps yet."""
+    ``out_dir/loss_curve.png``). Returns the path, or None when there are no steps yet.
+    """
     out = Path(out_dir)
     steps = MetricsLog.read(out / "metrics.jsonl")
     if not steps:

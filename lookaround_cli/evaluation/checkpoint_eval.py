@@ -1,5 +1,6 @@
 """Score a detector on datasets with ground truth: run (or reuse) its cached detections, turn them into
-COCO results, and pool several test datasets into one evaluation."""
+COCO results, and pool several test datasets into one evaluation.
+"""
 
 from __future__ import annotations
 

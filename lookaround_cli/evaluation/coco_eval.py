@@ -279,3 +279,32 @@ def evaluate_boxes(gt: Any, pred: Any, classes: list[str] | None = None) -> Eval
                       num_gt=sum(gt_per_cat.values()), num_pred=len(results), images_without_gt=len(no_gt_imgs),
                       preds_on_images_without_gt=on_empty,
                       recall_thresholds=[float(x) for x in ev.params.recThrs], notes=notes)
+
+
+def check_images_overlap(gt: Any, pred: Any, gt_where: str, pred_where: str) -> None:
+    """Refuse predictions none of whose images is in the ground truth (mAP 0.00 that means nothing).
+
+    Args:
+        gt: the ground-truth COCO dict.
+        pred: a COCO results list or a COCO dataset dict (pseudo-labels).
+        gt_where / pred_where: the files, for the message.
+
+    Raises:
+        InputError: naming both files and an example image id (and file name) from each.
+    """
+    gt = check_ground_truth(gt, gt_where)
+    prep = prepare_predictions(gt, pred)
+    if prep.results or not prep.dropped_unknown_image:
+        return
+    g = gt["images"][0] if gt["images"] else {}
+    if isinstance(pred, dict):
+        p = (pred.get("images") or [{}])[0]
+    else:
+        p = {"id": pred[0].get("image_id")} if pred else {}
+
+    def example(im: dict) -> str:
+        return f"id {im.get('id')}" + (f" ({im['file_name']})" if im.get("file_name") else "")
+
+    raise InputError(f"{pred_where}: none of its {prep.dropped_unknown_image} predictions is on an image of the ground truth "
+                     f"{gt_where} (e.g. prediction image {example(p)}, ground-truth image {example(g)}); "
+                     "were they made on another dataset, or with other image ids?")

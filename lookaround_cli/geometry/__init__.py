@@ -1,1 +1,1 @@
-"""lookaround_cli.geometry"""
+"""lookaround_cli.geometry: camera model, SE(3), TF trees and interpolation, back-projection."""

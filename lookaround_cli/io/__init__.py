@@ -1,1 +1,1 @@
-"""lookaround_cli.io"""
+"""lookaround_cli.io: log readers, the canonical dataset, COCO helpers, atomic writes."""

@@ -19,6 +19,7 @@ complete.
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import json
 import os
 import shutil
@@ -33,7 +34,7 @@ import cv2
 import numpy as np
 
 from lookaround_cli import __version__
-from lookaround_cli.errors import InputError, OutputExistsError
+from lookaround_cli.errors import InputError
 from lookaround_cli.geometry.camera import Intrinsics
 from lookaround_cli.io.atomic import write_json_atomic
 
@@ -118,13 +119,43 @@ def encode_depth_png(depth_m: np.ndarray, level: int = 1) -> bytes:
     Args:
         depth_m: (H, W) depth in metres.
         level: zlib level 0-9. The PNG "sub" filter with level 1 is about 1.5x faster than
-            OpenCV's default and smaller; level 0 stores uncompressed (about 10x faster, 2.6x larger).
+            OpenCV's default and smaller; level 0 stores uncompressed (about 4-7x faster to write
+            and 3-4x faster to read, 2.6-8x larger; see ``benchmarks/results/ingest_ros1.md``).
     """
+    return _png16(_metres_to_mm(depth_m), level)
+
+
+def encode_depth_png_mm(depth_mm: np.ndarray, level: int = 1) -> bytes:
+    """Encode (H, W) uint16 millimetres (a ``16UC1`` depth message's values) as the dataset's PNG.
+
+    The bytes are those of :func:`encode_depth_png` of ``depth_mm * 1e-3`` (float32 metres, as
+    the message decoder gives them), without the round trip through float: values map through a
+    table made by that very conversion, which is the identity for every value on IEEE machines.
+    """
+    mm = np.asarray(depth_mm)
+    if mm.dtype != np.uint16:
+        raise ValueError(f"depth_mm must be uint16, got {mm.dtype}")
+    lut = _mm_roundtrip_table()
+    return _png16(mm if lut is None else np.take(lut, mm), level)
+
+
+def _metres_to_mm(depth_m: np.ndarray) -> np.ndarray:
     d = np.asarray(depth_m, dtype=np.float32)
-    mm = np.rint(np.where(np.isfinite(d) & (d > 0) & (d <= MAX_DEPTH_M), d, 0) * DEPTH_SCALE_MM)
+    return np.rint(np.where(np.isfinite(d) & (d > 0) & (d <= MAX_DEPTH_M), d, 0) * DEPTH_SCALE_MM).astype(np.uint16)
+
+
+@functools.lru_cache(maxsize=1)
+def _mm_roundtrip_table() -> np.ndarray | None:
+    """uint16 mm -> what :func:`_metres_to_mm` makes of ``mm * float32(1e-3)``; None when identity."""
+    v = np.arange(2**16, dtype=np.uint16)
+    lut = _metres_to_mm(v.astype(np.float32) * np.float32(1e-3))
+    return None if np.array_equal(lut, v) else lut
+
+
+def _png16(mm: np.ndarray, level: int) -> bytes:
     params = [cv2.IMWRITE_PNG_COMPRESSION, int(level),
               cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE if level == 0 else cv2.IMWRITE_PNG_FILTER_SUB]
-    ok, buf = cv2.imencode(".png", mm.astype(np.uint16), params)
+    ok, buf = cv2.imencode(".png", mm, params)
     if not ok:
         raise RuntimeError("PNG encoding of depth failed")
     return buf.tobytes()
@@ -159,7 +190,10 @@ class Dataset:
     """
 
     def __init__(self, root: Path | str) -> None:
-        self.root = Path(root)
+        # Absolute: paths derived from the root (labels/, detections/...) must not depend on the
+        # working directory, nor be joined to the root twice by code that resolves relative paths
+        # against the dataset.
+        self.root = Path(root).absolute()
         meta_path = self.root / "dataset.json"
         if not meta_path.is_file():
             hint = " (an interrupted write? rerun ingest)" if (self.root / "frames.jsonl").exists() else ""
@@ -244,15 +278,15 @@ class Dataset:
 
 
 def prepare_output(out: Path | str, overwrite: bool) -> Path:
-    """Check the output folder may be written.
+    """Check the output folder may be written (see ``io/output_dir.py``).
 
     Raises:
-        OutputExistsError: if ``out`` exists and is not empty and ``overwrite`` is false.
+        OutputExistsError: if ``out`` exists and is not empty and ``overwrite`` is false, or if it
+            is not a lookaround dataset (``overwrite`` replaces only a dataset).
     """
-    out = Path(out)
-    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not overwrite:
-        raise OutputExistsError(f"{out}: output exists; choose another --out or pass --overwrite")
-    return out
+    from lookaround_cli.io.output_dir import prepare_output_dir
+
+    return prepare_output_dir(out, overwrite, ("dataset",))
 
 
 def _remove_stale_partials(root: Path) -> None:

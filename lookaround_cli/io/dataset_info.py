@@ -215,8 +215,8 @@ def format_dataset_summary(summary: dict, warnings: list[str] | None = None) -> 
     t.add_row("episodes", f"{len(eps)}: " + ", ".join(f"{k} ({v})" for k, v in list(eps.items())[:8])
               + (" ..." if len(eps) > 8 else ""))
     for name, c in summary.get("cameras", {}).items():
-        t.add_row(f"camera {name}", f"{c['width']}x{c['height']}  fx={c['fx']:.1f} fy={c['fy']:.1f} "
-                                    f"cx={c['cx']:.1f} cy={c['cy']:.1f}")
+        t.add_row("camera" if name == "camera" else f"camera {name}",
+                  f"{c['width']}x{c['height']}  fx={c['fx']:.1f} fy={c['fy']:.1f} cx={c['cx']:.1f} cy={c['cy']:.1f}")
     tm = summary.get("time", {})
     rate = 1.0 / tm["median_interval_s"] if tm.get("median_interval_s") else None
     t.add_row("time span", f"{tm.get('duration_s', 0.0):.1f} s" + (f", {rate:.1f} frames/s (median)" if rate else ""))

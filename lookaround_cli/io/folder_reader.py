@@ -511,7 +511,8 @@ def _pairs_for(root: Path, layout: str, opts: FolderOptions, src: dict) -> list[
     if len(rgb_files) != len(depth_files):
         raise InputError(f"{root}: {len(rgb_files)} colour images in {rgb_origin} but {len(depth_files)} depth images in "
                          f"{depth_origin}; add an rgbd.match file ('depth colour' per line) or pass --association FILE to say how they pair")
-    stamps = _stamps_from_names(rgb_files) or [None] * len(rgb_files)
+    named = _stamps_from_names(rgb_files)
+    stamps: list[int | None] = list(named) if named else [None] * len(rgb_files)
     return [_Pair(r, d, s) for r, d, s in zip(rgb_files, depth_files, stamps)]
 
 
@@ -521,10 +522,10 @@ def _find_pose_source(root: Path, layout: str, opts: FolderOptions) -> Path:
         if not p.exists():
             raise InputError(f"{p}: pose file not found")
         return p
-    p = _find_file(root, ("groundtruth.txt",) if layout == "tum" else POSE_FILE_NAMES)
-    if p is None:
+    found = _find_file(root, ("groundtruth.txt",) if layout == "tum" else POSE_FILE_NAMES)
+    if found is None:
         raise InputError(f"{root}: no pose file ({', '.join(POSE_FILE_NAMES)}); pass --pose-file FILE and --pose-format")
-    return p
+    return found
 
 
 def _attach_poses(pairs: list[_Pair], stamps: np.ndarray, synthetic: bool, pose_path: Path, fmt: str,
@@ -746,6 +747,7 @@ def read_folder_intrinsics(path: Path | str, opts: FolderOptions, width: int, he
     root = Path(path)
     opts.validate()
     if opts.fx is not None:
+        assert opts.fy is not None and opts.cx is not None and opts.cy is not None  # validate(): all four or none
         intr = Intrinsics(float(opts.fx), float(opts.fy), float(opts.cx), float(opts.cy), int(width), int(height))
         where = "--fx/--fy/--cx/--cy"
     else:
@@ -826,7 +828,7 @@ def _read_colour(path: Path) -> tuple[np.ndarray | None, tuple[bytes, str] | Non
     else:
         bgr = raw
     if bgr.dtype == np.uint16:
-        bgr = (bgr >> 8).astype(np.uint8)
+        bgr = (bgr // 256).astype(np.uint8)  # the high byte
     elif bgr.dtype != np.uint8:
         raise InputError(f"{path}: colour image of type {bgr.dtype} is not supported; convert to 8-bit PNG/JPEG")
     return cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB), None, (w, h)

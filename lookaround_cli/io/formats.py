@@ -55,6 +55,8 @@ def detect_format(path: Path | str) -> str:
         raise InputError(f"{path}: folder is not a ROS 2 bag (no metadata.yaml), a TUM RGB-D folder (rgb.txt/depth.txt) "
                          "or a posed RGB-D folder (colour + depth image folders); pass --format to say what it is")
     head = _head(path)
+    if not head and path.is_file():
+        raise InputError(f"{path}: file is empty (0 bytes); was the recording interrupted or the copy incomplete?")
     if head.startswith(_ROSBAG1_MAGIC):
         return "rosbag1"
     if head.startswith(_MCAP_MAGIC):

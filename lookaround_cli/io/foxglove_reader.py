@@ -92,7 +92,9 @@ _PEEKED_KINDS = (KIND_IMAGE, KIND_COMPRESSED, KIND_CAMERA_INFO)
 _REPAIR_HINT = "repair it with `mcap recover IN.mcap -o FIXED.mcap` (mcap CLI) and ingest the repaired file"
 
 # Errors the mcap library (and the decompressors below it) raise on damaged input.
-_LIBRARY_ERRORS: tuple[type[BaseException], ...] = (McapError, ValueError, struct.error, EOFError, KeyError)
+# OverflowError / MemoryError / OSError (EINVAL on seek): a damaged record length or offset.
+_LIBRARY_ERRORS: tuple[type[BaseException], ...] = (McapError, ValueError, struct.error, EOFError, KeyError,
+                                                    OverflowError, MemoryError, OSError)
 try:  # optional decompressors: their own error types
     import zstandard as _zstd
 
@@ -162,7 +164,7 @@ def mcap_profile(path: str | os.PathLike[str]) -> str:
     with open(p, "rb") as f:
         try:
             header = next(StreamReader(f, record_size_limit=1 << 24).records)
-        except (*_LIBRARY_ERRORS, StopIteration) as e:
+        except _LIBRARY_ERRORS + (StopIteration,) as e:
             raise InputError(f"{p}: the MCAP header cannot be read ({e}); the file looks truncated or damaged; {_REPAIR_HINT}") from e
     if not isinstance(header, Header):
         raise InputError(f"{p}: the MCAP file does not start with a header record; {_REPAIR_HINT}")
@@ -532,6 +534,8 @@ class FoxgloveMcapReader:
             for st in (self._scan_file().stats.get(c.id) for c in chans):
                 if st is None or st.count == 0:
                     continue
+                # a counted channel has its span and first message (set with its first message)
+                assert st.start_ns is not None and st.end_ns is not None and st.first is not None
                 info.count += st.count
                 info.start_ns = st.start_ns if info.start_ns is None else min(info.start_ns, st.start_ns)
                 info.end_ns = st.end_ns if info.end_ns is None else max(info.end_ns, st.end_ns)

@@ -17,6 +17,7 @@ followed by a PNG. ``16UC1`` PNGs hold millimetres; ``32FC1`` PNGs hold quantise
 from __future__ import annotations
 
 import struct
+from typing import Literal
 
 import cv2
 import numpy as np
@@ -66,7 +67,7 @@ def _payload(msg: ImageMsg) -> bytes | memoryview:
     """The message payload as a bytes-like object (no copy for numpy arrays)."""
     data = msg.data
     if isinstance(data, np.ndarray):
-        return memoryview(np.ascontiguousarray(data).reshape(-1).view(np.uint8))
+        return np.ascontiguousarray(data).reshape(-1).view(np.uint8).data
     return data
 
 
@@ -103,7 +104,7 @@ def _raw_pixels(msg: ImageMsg, dtype: str, channels: int) -> np.ndarray:
     if buf.size < step * h:
         buf = np.concatenate([buf[:need], np.zeros(step * h - need, np.uint8)])
     rows = buf[: step * h].reshape(h, step)[:, :row_bytes]
-    order = ">" if msg.is_bigendian and item > 1 else "<"
+    order: Literal[">", "<"] = ">" if msg.is_bigendian and item > 1 else "<"
     arr = np.ascontiguousarray(rows).view(np.dtype(dtype).newbyteorder(order))
     return arr.reshape(h, w, channels).astype(np.dtype(dtype).newbyteorder("="), copy=False)
 
@@ -273,6 +274,20 @@ def decode_depth(msg: ImageMsg) -> np.ndarray:
     if dtype == "u2":
         return raw.astype(np.float32) * np.float32(scale)
     return _clean_depth(raw)
+
+
+def decode_depth_mm(msg: ImageMsg) -> np.ndarray | None:
+    """The (H, W) uint16 millimetres of a raw ``16UC1`` / ``mono16`` depth message, else None.
+
+    :func:`decode_depth` gives these values times 1e-3 (float32 metres); ingest writes the
+    dataset's millimetre PNG straight from them (``encode_depth_png_mm``), without the round trip.
+    """
+    if msg.compressed:
+        return None
+    layout = _DEPTH_LAYOUT.get(msg.encoding.lower())
+    if layout is None or layout[0] != "u2":
+        return None
+    return _raw_pixels(msg, "u2", 1)[:, :, 0]
 
 
 def is_depth_encoding(encoding: str) -> bool | None:

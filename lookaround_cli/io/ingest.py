@@ -100,7 +100,7 @@ def attach_ground_truth(gt_path: Path, writer: DatasetWriter, frames: list[tuple
             continue
         old_to_new[im["id"]] = idx
         images.append({**im, "id": idx, "file_name": rel})
-    anns = []
+    anns: list[dict[str, Any]] = []
     for a in coco.get("annotations", []):
         if a["image_id"] in old_to_new:
             anns.append({**a, "id": len(anns) + 1, "image_id": old_to_new[a["image_id"]]})
@@ -117,6 +117,11 @@ def run_ingest(req: IngestRequest, progress: Callable[[int, int], None] | None =
         InputError: for every problem with the input (see the readers), or when the output
             exists without ``overwrite``.
     """
+    from lookaround_cli.io.output_dir import check_not_input, prepare_output_dir
+
+    opts_files = [getattr(req.folder, k, None) for k in ("intrinsics_file",)] if req.folder is not None else []
+    check_not_input(req.out, [*req.sources, *opts_files])
+    prepare_output_dir(req.out, req.overwrite, ("dataset",))  # before reading anything
     fmt = req.fmt or detect_formats(req.sources)
     if fmt == "dataset":
         raise InputError(f"{req.sources[0]}: already a lookaround dataset; nothing to ingest (use `lookaround info`)")
@@ -134,7 +139,7 @@ def run_ingest(req: IngestRequest, progress: Callable[[int, int], None] | None =
                                       start=req.first_frame, end=req.last_frame, max_frames=req.log.max_frames,
                                       progress=progress)
             stats = stats_obj.to_dict()
-            notes: list[str] = [f"{fmt} folder {req.sources[0]}"]
+            notes: list[str] = [f"{'posed RGB-D' if fmt == 'folder' else fmt} folder {req.sources[0]}"]
             writer.source.update(pose_source="pose file", options=to_jsonable(opts))
             gt = None
         else:

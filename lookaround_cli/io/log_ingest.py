@@ -27,8 +27,8 @@ from lookaround_cli.geometry.camera import Intrinsics
 from lookaround_cli.geometry.distortion import Undistorter
 from lookaround_cli.geometry.se3 import invert
 from lookaround_cli.geometry.tf_tree import TfLookupError, TfTree
-from lookaround_cli.io.dataset import DatasetWriter, encode_depth_png
-from lookaround_cli.io.image_codecs import decode_color, decode_depth
+from lookaround_cli.io.dataset import DatasetWriter, encode_depth_png, encode_depth_png_mm
+from lookaround_cli.io.image_codecs import decode_color, decode_depth, decode_depth_mm
 from lookaround_cli.io.ingest_stats import IngestStats
 from lookaround_cli.io.messages import CameraInfoMsg, ImageMsg, LogReader, PoseMsg, TopicInfo, TransformMsg
 from lookaround_cli.io.pairing import StampPairer
@@ -58,6 +58,8 @@ class LogIngestConfig:
         rgb_format, jpeg_quality: colour image encoding in the dataset.
         depth_png_level: zlib level of the depth PNGs (0 = uncompressed and fastest).
         workers: encoder threads.
+        static_tf_topics: transform topics whose transforms are static (valid for all time), besides
+            those named ``.../tf_static`` (ROS) or containing ``static`` (Foxglove).
     """
 
     sync_tolerance_ms: float = 5.0
@@ -77,6 +79,7 @@ class LogIngestConfig:
     jpeg_quality: int = 95
     depth_png_level: int = 1
     workers: int = 2
+    static_tf_topics: tuple[str, ...] = ()
 
 
 @dataclass
@@ -162,7 +165,8 @@ def _encode(c: ImageMsg, d: ImageMsg, und: Undistorter | None, intr: Intrinsics,
             ) -> tuple[bytes, str, bytes, np.ndarray]:
     """Decode, undistort and encode one pair in a worker thread: (colour bytes, ext, depth PNG, depth m)."""
     rgb = decode_color(c)
-    depth = decode_depth(d)
+    mm = decode_depth_mm(d)  # 16UC1: the PNG is written from the message's millimetres (same bytes)
+    depth = decode_depth(d) if mm is None else mm.astype(np.float32) * np.float32(1e-3)
     if rgb.shape[:2] != (intr.height, intr.width):
         raise InputError(f"{c.topic}: image is {rgb.shape[1]}x{rgb.shape[0]} but its camera info says {intr.width}x{intr.height}")
     if depth.shape != rgb.shape[:2]:
@@ -172,12 +176,14 @@ def _encode(c: ImageMsg, d: ImageMsg, und: Undistorter | None, intr: Intrinsics,
             ".../aligned_depth_to_color/image_raw; Azure Kinect depth_to_rgb) or choose it with --depth-topic")
     if und is not None and und.needed:
         rgb, depth = und.color(rgb), und.depth(depth)
+        mm = None
     ext = cfg.rgb_format
     params = [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality] if ext == "jpg" else [cv2.IMWRITE_PNG_COMPRESSION, 1]
     ok, buf = cv2.imencode(f".{ext}", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), params)
     if not ok:
         raise RuntimeError("colour encoding failed")
-    return buf.tobytes(), ext, encode_depth_png(depth, cfg.depth_png_level), depth
+    png = encode_depth_png(depth, cfg.depth_png_level) if mm is None else encode_depth_png_mm(mm, cfg.depth_png_level)
+    return buf.tobytes(), ext, png, depth
 
 
 def ingest_log(reader: LogReader, topics: list[TopicInfo], choice: TopicChoice, writer: DatasetWriter,
@@ -232,6 +238,8 @@ def ingest_log(reader: LogReader, topics: list[TopicInfo], choice: TopicChoice, 
     n_pairs = 0
     last_log_ns = 0
     final_failures: Counter[str] = Counter()
+    static_topics = {t.rstrip("/") for t in cfg.static_tf_topics}
+    dynamic_edges: dict[tuple[str, str], list] = {}  # (parent, child) -> [topic, samples]
     pool = ThreadPoolExecutor(max_workers=max(1, cfg.workers))
     done = False
 
@@ -295,7 +303,11 @@ def ingest_log(reader: LogReader, topics: list[TopicInfo], choice: TopicChoice, 
                 progress(n_read, total)
             last_log_ns = max(last_log_ns, msg.log_ns)
             if isinstance(msg, TransformMsg):
-                tf.add(msg.parent, msg.child, msg.T, msg.stamp_ns, msg.static)
+                static = msg.static or msg.topic.rstrip("/") in static_topics
+                tf.add(msg.parent, msg.child, msg.T, msg.stamp_ns, static)
+                if not static:
+                    e = dynamic_edges.setdefault((msg.parent.lstrip("/"), msg.child.lstrip("/")), [msg.topic, 0])
+                    e[1] += 1
             elif isinstance(msg, PoseMsg):
                 if poses.use_topic and msg.topic == choice.pose_source:
                     poses.add_pose(msg)
@@ -351,8 +363,11 @@ def ingest_log(reader: LogReader, topics: list[TopicInfo], choice: TopicChoice, 
         pool.shutdown(wait=True, cancel_futures=True)
     for k, v in pairer.dropped.items():
         stats.drop(k, v)
+    hint = _static_edge_hint(dynamic_edges, stats, choice)
     if stats.written == 0:
-        _explain_nothing_written(stats, pairer, final_failures, tf, choice)
+        _explain_nothing_written(stats, pairer, final_failures, tf, choice, hint)
+    if hint:
+        stats.warnings.append(hint)
     if tf.conflicts:
         stats.warnings.append("TF frames with two parents (the first one kept): " + ", ".join(sorted(tf.conflicts)))
     return stats.finish()
@@ -407,8 +422,26 @@ def _check_clocks(stats: LogIngestStats, failures: Counter, p: _Pending, tf: TfT
             "(sim time vs wall time?); fix the recording's use_sim_time")
 
 
+def _static_edge_hint(edges: dict[tuple[str, str], list], stats: LogIngestStats, choice: TopicChoice) -> str | None:
+    """When frames lack a pose and a "dynamic" TF edge has a single sample: a static transform on a
+    channel whose name does not say so (only ``tf_static`` / ``static`` names are taken as static)."""
+    lost = sum(v for k, v in stats.dropped.items() if k.startswith("no pose"))
+    if not lost:
+        return None
+    single = [(p, c, t) for (p, c), (t, n) in edges.items() if n == 1]
+    if not single:
+        return None
+    p, c, topic = single[0]
+    others = f" (and {len(single) - 1} more edge(s) like it)" if len(single) > 1 else ""
+    topics = sorted({t for _, _, t in single})
+    return (f"{lost} frame(s) of {choice.rgb} got no pose: the TF edge {p} -> {c} on {topic} has one sample{others}, "
+            f"so it is valid only at that instant; if it is a static transform, pass "
+            + " ".join(f"--static-tf-topic {t}" for t in topics)
+            + " (only channels named like tf_static are taken as static)")
+
+
 def _explain_nothing_written(stats: LogIngestStats, pairer: StampPairer, failures: Counter, tf: TfTree,
-                             choice: TopicChoice) -> None:
+                             choice: TopicChoice, hint: str | None = None) -> None:
     if stats.colour_messages == 0:
         raise InputError(f"{choice.rgb}: no colour message in the selected window (--start/--end?)")
     if stats.depth_messages == 0:
@@ -418,5 +451,7 @@ def _explain_nothing_written(stats: LogIngestStats, pairer: StampPairer, failure
         raise InputError(f"no colour image of {choice.rgb} has a depth image of {choice.depth} within the sync tolerance; "
                          "raise --sync-tolerance (ms) if the cameras are not hardware-synchronised")
     reason = failures.most_common(1)[0][0] if failures else "unknown"
+    if hint:
+        raise InputError(f"no frame got a pose: {hint}")
     raise InputError(f"no frame got a pose ({reason}); TF trees: {tf.describe() or 'none'}; choose --fixed-frame, "
                      "--camera-frame or --pose-source")

@@ -78,5 +78,5 @@ class StampPairer:
                 yield c, d
             else:
                 self.dropped["colour without depth within tolerance"] += 1
-                if best_dt is not None and len(self.offsets_ns) < 1000:
+                if best is not None and best_dt is not None and len(self.offsets_ns) < 1000:
                     self.offsets_ns.append(int(self.depth[best].stamp_ns - c.stamp_ns))

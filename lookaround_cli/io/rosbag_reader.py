@@ -58,7 +58,22 @@ _KIND_OF_MSGTYPE = {
     "geometry_msgs/msg/PoseWithCovarianceStamped": KIND_POSE,
 }
 _PEEKED_KINDS = (KIND_IMAGE, KIND_COMPRESSED, KIND_CAMERA_INFO)
-_READ_ERRORS = (AnyReaderError, ReaderError1, ReaderError2, SerdeError, TypesysError, OSError, struct.error)
+def _sqlite_errors() -> tuple[type[Exception], ...]:
+    """SQLite errors of a damaged .db3: rosbags reads it through apsw (``CorruptError``...) and sqlite3."""
+    import sqlite3
+
+    try:
+        import apsw
+    except ImportError:  # pragma: no cover - a rosbags that does not use apsw
+        return (sqlite3.Error,)
+    return (sqlite3.Error, apsw.Error)
+
+
+# UnicodeDecodeError: a damaged topic name, type or message definition; MemoryError: a damaged record
+# length that asks for an impossible allocation; AssertionError: rosbags checks ROS 1 record headers
+# with assert.
+_READ_ERRORS = (AnyReaderError, ReaderError1, ReaderError2, SerdeError, TypesysError, OSError, struct.error,
+                UnicodeDecodeError, MemoryError, AssertionError, *_sqlite_errors())
 
 
 class NotRos2Mcap(InputError):
@@ -232,7 +247,7 @@ class RosbagReader:
             # Logs without embedded definitions (ROS 2 Humble sqlite3) use the standard ones.
             self._reader = AnyReader(self._open_paths, default_typestore=default)
             self._reader.open()
-        except _READ_ERRORS as e:
+        except (*_READ_ERRORS, KeyError) as e:  # KeyError: a damaged definition naming an unknown type
             error = self._open_error(e)
             self._cleanup()
             raise error from None
@@ -297,7 +312,11 @@ class RosbagReader:
         return out
 
     def _open_error(self, err: Exception) -> InputError:
-        text = " ".join(str(a) for a in err.args) or type(err).__name__
+        text = " ".join(" ".join(str(a) for a in err.args).split()) or type(err).__name__
+        if isinstance(err, MemoryError):
+            text = "a record length in the file is impossibly large"
+        if len(text) > 200:  # a library message may quote a whole message definition: keep the line short
+            text = text[:200] + "..."
         if isinstance(err, PermissionError):
             return InputError(f"{err.filename or self.paths[0]}: permission denied")
         if "Profile is not ros2" in text:
@@ -442,7 +461,12 @@ class RosbagReader:
             except (*_READ_ERRORS, KeyError) as e:
                 raise InputError(f"{self.paths[0]}: topic {conn.topic}: cannot decode a {conn.msgtype} message "
                                  f"({e}); the log is damaged or its message definition is wrong") from None
-            yield from self._convert(kinds[(conn.topic, conn.msgtype)], conn.topic, int(log_ns), msg)
+            try:
+                converted = list(self._convert(kinds[(conn.topic, conn.msgtype)], conn.topic, int(log_ns), msg))
+            except (AttributeError, TypeError) as e:
+                raise InputError(f"{self.paths[0]}: topic {conn.topic}: a {conn.msgtype} message lacks the fields of "
+                                 f"its type ({e}); the log's message definition is damaged") from None
+            yield from converted
 
     def _read_error(self, err: Exception) -> InputError:
         hint = f"`rosbag reindex {self.paths[0]}`" if self.is_ros1 else f"`ros2 bag reindex {self.paths[0]}`"

@@ -187,7 +187,7 @@ class RosLogWriter:
         key = (topic, msgtype)
         conn = self._connections.get(key)
         if conn is None:
-            if self.is_ros1:
+            if isinstance(self._writer, Writer1):  # is_ros1
                 conn = self._writer.add_connection(topic, msgtype, typestore=self.typestore,
                                                    latching=1 if latched else None)
             else:

@@ -84,7 +84,7 @@ class TopicOverrides:
                 if not line:
                     continue
                 if ":" not in line:
-                    raise InputError(f"{path}:{ln}: expected 'key: value' (keys: rgb, depth, info, pose_source)")
+                    raise InputError(f"{path}:{ln}: expected 'key: value' (keys: rgb, depth, info, pose_source)") from None
                 k, v = line.split(":", 1)
                 data[k.strip()] = v.strip().strip("'\"")
         aliases = {"rgb_topic": "rgb", "color": "rgb", "colour": "rgb", "depth_topic": "depth", "info_topic": "info",

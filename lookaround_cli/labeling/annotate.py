@@ -88,7 +88,7 @@ def detection_annotations(dets: FrameDetections, threshold: float, image_id: int
         first_ann_id: id of the first annotation.
         first_instance_id: instance id of the first annotation (then consecutive).
     """
-    out = []
+    out: list[dict[str, Any]] = []
     C = dets.class_probs.shape[1]
     for n in np.flatnonzero(dets.scores >= threshold).tolist():
         m = dets.masks[n]
@@ -129,7 +129,7 @@ def ignore_annotations(boxes: np.ndarray, labels: np.ndarray, scores: np.ndarray
     keep = np.ones(len(boxes), bool)
     if len(boxes) and len(label_boxes):
         keep = box_iou_xywh(boxes, label_boxes).max(axis=1) < max_iou
-    out = []
+    out: list[dict[str, Any]] = []
     for n in np.flatnonzero(keep & (boxes[:, 2] > 0) & (boxes[:, 3] > 0)).tolist():
         x, y, w, h = (round(float(v), 2) for v in boxes[n])
         out.append({

@@ -38,7 +38,7 @@ from lookaround_cli.io.dataset import Dataset
 from lookaround_cli.labeling.annotate import detection_annotations, ignore_annotations, projection_annotations
 from lookaround_cli.labeling.config import LabelConfig
 from lookaround_cli.labeling.consolidate import CoDetections, codetection_groups, merge_instances
-from lookaround_cli.labeling.projection import FrameProjection, RenderSet, instances_in_view, project_frame
+from lookaround_cli.labeling.projection import FrameProjection, RenderSet, project_frame
 from lookaround_cli.labeling.sources import GT_NAMES, DetectionSource, GroundTruth, open_source, parse_source_name
 from lookaround_cli.labeling.summary import LabelSummary
 from lookaround_cli.labeling.support import ViewSupport
@@ -161,6 +161,15 @@ def _sample_frames(n: int, k: int) -> set[int]:
     return {int(i) for i in np.unique(np.round(np.linspace(0, n - 1, min(k, n))).astype(int))}
 
 
+def _z_up_view(ds: Dataset, cfg: LabelConfig) -> tuple[Dataset, str | None]:
+    """The dataset with its poses in a z-up world (see ``geometry/up_axis.py``); self-training needs no map."""
+    from lookaround_cli.geometry.up_axis import z_up_view
+
+    if cfg.method == "self-training":
+        return ds, None
+    return z_up_view(ds)
+
+
 def _floor_height(ds: Dataset, z_lows: list[float]) -> float:
     """Floor height (m, world z): the dataset's ``floor_z`` metadata when it has one, else estimated."""
     given = ds.meta.get("floor_z")
@@ -211,11 +220,12 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
         raise InputError(f"{out}: the output must be a .json file")
     if len(ds) == 0:
         raise InputError(f"{ds.root}: the dataset has no frames")
+    ds, up_note = _z_up_view(ds, cfg)
     if rerun:
         from lookaround_cli.viz.rerun_rec import require_rerun
 
         require_rerun()
-    notes: list[str] = []
+    notes: list[str] = [up_note] if up_note else []
     # Classes: the config's, else the detections' (the paper's six for ground truth).
     from lookaround_cli.classes import DEFAULT_TASK_CLASSES
 
@@ -247,7 +257,7 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
     art_dir = Path(artefacts_dir) if artefacts_dir is not None else default_artefacts_dir(ds, out)
     want_art = cfg.artefacts
     groups = map_groups(ds, cfg.map_per)
-    samples = _sample_frames(len(ds), cfg.viz_samples) if want_art else set()
+    samples: set[int] = set()  # the sample pictures' frames are chosen at the end, among the labelled ones
     recorder = None
     if rerun:
         from lookaround_cli.viz.rerun_rec import RerunRecorder
@@ -372,14 +382,16 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
                                      depth_tolerance=cfg.depth_tolerance, depth_tolerance_rel=cfg.depth_tolerance_rel,
                                      invalid_depth=cfg.invalid_depth, splat_scale=cfg.splat_scale, near=cfg.near)
                 timer.add("project_s", time.perf_counter() - t0)
+                timer.add("projections", 1)  # frames projected (the support pass's reused ones count once)
                 return depth, proj
 
             reuse: dict[int, FrameProjection] = {}
             if support_pass and len(inst):
                 # Support pass: project once to count each instance's views and supported views,
                 # then drop the unsupported instances. Pass 2 projects again the frames that a
-                # dropped instance can reach (so that it hides nothing) and reuses the others'
-                # projections (without their label images, which only the rerun recording needs).
+                # dropped instance touched (a splat in the image or a membership pixel: it may hide
+                # something there) and reuses the others' projections, renumbered (without their
+                # label images, which only the rerun recording needs).
                 support = ViewSupport(len(inst), cfg.support_iou)
                 for i in g.frames:
                     _, proj = project(i, rs, last=False)
@@ -393,16 +405,13 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
                 gr.view_support = support.ratio()[keep]
                 if not keep.all():
                     dropped += int((~keep).sum())
-                    gone = inst.subset(~keep)
+                    gone = np.flatnonzero(~keep)
                     row = np.cumsum(keep) - 1  # old instance row -> new row
-                    # a dropped instance reaches a frame through its splats or its (1-voxel dilated)
-                    # membership voxels: both lie within 2 voxels of its box
-                    margin = 2 * inst.voxel_size
                     for i in list(reuse):
-                        if instances_in_view(gone, ds.intrinsics(i), ds.records[i].T_world_cam, cfg.near, margin).any():
+                        if _dropped_touch(reuse[i], gone):
                             del reuse[i]
                         else:
-                            reuse[i] = dataclasses.replace(reuse[i], ids=row[reuse[i].ids])
+                            reuse[i] = dataclasses.replace(reuse[i], ids=row[reuse[i].ids], touched=None)
                     inst = inst.subset(keep)
                     rs = RenderSet.from_instances(inst)
             elif support_pass:
@@ -511,6 +520,8 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
         q_lab = label_quality(gt.coco, coco, 0.5)
         summary.quality = {"iou": 0.5, "ground_truth": str(gt.path), "raw": q_raw.to_dict(), "labels": q_lab.to_dict()}
     t0 = time.perf_counter()
+    if want_art:
+        sample_raw, sample_lab = _label_samples(ds, source, annotations, n_lab, cfg.viz_samples, threshold, K)
     samples_written = _sample_pictures(art_dir, ds, sample_raw, sample_lab, classes, cfg.method) if want_art else []
     timer.add("artefacts_s", time.perf_counter() - t0)
     if recorder is not None:
@@ -533,6 +544,16 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
     write_json_atomic(summary_path, {"output": str(out), "artefacts": str(art_dir) if want_art else None,
                                      "groups": {r.name: r.artefacts for r in results}, **summary.to_dict()})
     return LabelResult(out, coco, summary, results, art_dir if want_art else None, summary_path)
+
+
+def _dropped_touch(proj: FrameProjection, gone: np.ndarray) -> bool:
+    """Whether a support-pass projection may change when the instances ``gone`` (rows) are dropped.
+
+    It cannot when none of them touched it: the remaining splats are the same (the z-buffer keys
+    keep their order under the renumbering), and the membership lookup of the remaining instances
+    answers as before wherever the old one answered with a remaining instance or none.
+    """
+    return proj.touched is None or bool(np.isin(gone, proj.touched).any())
 
 
 def _demote_unsure(anns: list[dict], min_score: float, i: int,
@@ -625,6 +646,30 @@ def _map_artefacts(gdir: Path, ds: Dataset, g: MapGroup, vmap: SemanticVoxelMap,
     write_json_atomic(gdir / "instances.json", {"group": g.name, "voxel_size": inst.voxel_size, "instances": rows})
     out["instances"] = str(gdir / "instances.json")
     return out
+
+
+def _label_samples(ds: Dataset, source: DetectionSource, annotations: list[dict], n_lab: np.ndarray, k: int,
+                   threshold: float, K: int) -> tuple[dict[int, FrameDetections], dict[int, list[dict]]]:
+    """The frames the sample pictures show: up to ``k`` frames *with* labels, spread over the run
+    (evenly spaced frames of the whole run often had none), with the detector's view of each.
+
+    Returns:
+        ``(raw, labels)``: per chosen frame index, its detections above ``threshold`` and its
+        labels (ignore regions left out).
+    """
+    labelled = np.flatnonzero(n_lab > 0)
+    pool = labelled if labelled.size else np.arange(len(n_lab))
+    chosen = sorted({int(pool[j]) for j in _sample_frames(len(pool), k)})
+    labs: dict[int, list[dict]] = {i: [] for i in chosen}
+    for a in annotations:
+        i = int(a["image_id"]) - 1
+        if i in labs and not a.get("iscrowd"):
+            labs[i].append(a)
+    raw: dict[int, FrameDetections] = {}
+    for i in chosen:
+        dets = source.get(i)
+        raw[i] = dets.select(dets.scores >= threshold)
+    return raw, labs
 
 
 def _sample_pictures(art_dir: Path, ds: Dataset, raw: dict[int, FrameDetections], labs: dict[int, list[dict]],

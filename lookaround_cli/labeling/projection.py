@@ -29,7 +29,7 @@ Per frame, vectorised (no per-voxel or per-pixel Python loop):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -51,7 +51,8 @@ EMPTY_KEY = float(2**52 + _ID_MASK)
 
 def _level_of(h: np.ndarray) -> np.ndarray:
     """Round half-widths up to a level: exact up to 15, then up to a multiple of
-    ``2**(floor(log2 h) - 3)`` (eight levels per octave, at most 1/8 larger)."""
+    ``2**(floor(log2 h) - 3)`` (eight levels per octave, at most 1/8 larger).
+    """
     h = np.asarray(h, np.int64)
     out = h.copy()
     big = h >= 16
@@ -324,6 +325,98 @@ def _visible_corners(corners: np.ndarray, R: np.ndarray, t: np.ndarray, intr: In
     return keep
 
 
+@dataclass
+class ZBuffer:
+    """A frame's z-buffer of splats, as ranks of their keys (see :func:`render_zbuffer`).
+
+    The keys ``round(z / Z_QUANTUM) * 2**ID_BITS + instance`` of the frame's splats are replaced
+    by their ranks among the frame's distinct keys (a monotone map, so min-filters give the same
+    nearest splat): the min-filters then run on ``uint16`` (up to 65535 distinct keys) or
+    ``float32`` images instead of ``float64``, several times less memory traffic.
+
+    Attributes:
+        ranks: (H, W) uint16 / float32 / float64 rank of the nearest splat's key at each pixel;
+            ``len(keys) - 1`` (the empty key's rank) where none.
+        keys: (R+1,) float64 the distinct keys, ascending, :data:`EMPTY_KEY` last.
+        window: ``(x0, y0, x1, y1)`` (inclusive) bounding all splats, None when nothing is in view.
+        instances: (M,) int64 sorted instances (rows) with at least one splat in the image.
+    """
+
+    ranks: np.ndarray
+    keys: np.ndarray
+    window: tuple[int, int, int, int] | None
+    instances: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))
+
+    def key_image(self) -> np.ndarray:
+        """(H, W) float64 keys (:data:`EMPTY_KEY` where empty)."""
+        return self.keys[self.ranks.astype(np.int64, copy=False)]
+
+
+def _rank_dtype(n: int) -> type:
+    """Smallest dtype that OpenCV's min-filter takes and that holds ranks ``0..n`` exactly."""
+    if n < 2**16:
+        return np.uint16
+    if n < 2**24:
+        return np.float32
+    return np.float64
+
+
+def render_zbuffer(rs: RenderSet, intr: Intrinsics, T_world_cam: np.ndarray, splat_scale: float = 1.0,
+                   near: float = 0.05) -> ZBuffer:
+    """Z-buffer of the instance voxels rendered as square splats (module docstring, steps 1-3).
+
+    Args:
+        rs: the prepared instances.
+        intr: the frame's intrinsics.
+        T_world_cam: (4, 4) camera-to-world transform.
+        splat_scale: splat side in units of the voxel's projected size.
+        near: voxels nearer than this (m) are skipped.
+
+    Returns:
+        The z-buffer (key ranks, key table, window).
+    """
+    H, W = intr.height, intr.width
+    T = np.asarray(T_world_cam, np.float64)
+    R, t = T[:3, :3], T[:3, 3]
+    vis = _visible_instances(rs, R, t, intr, near)
+    empty = np.array([EMPTY_KEY])
+    if not vis.any():
+        return ZBuffer(np.zeros((H, W), np.uint16), empty, None)
+    if vis.all():
+        pts, inst = rs.centres, rs.instance
+    else:
+        sel = np.repeat(vis, np.diff(rs.offsets))
+        pts, inst = rs.centres[sel], rs.instance[sel]
+    pc = (pts - t) @ R
+    z = pc[:, 2]
+    ok = z > near
+    pc, z, inst = pc[ok], z[ok], inst[ok]
+    u = np.rint(pc[:, 0] / z * intr.fx + intr.cx)
+    v = np.rint(pc[:, 1] / z * intr.fy + intr.cy)
+    side = splat_scale * max(intr.fx, intr.fy) * rs.voxel_size / z
+    h = np.maximum(np.ceil((side - 1.0) * 0.5), 0).astype(np.int64)
+    inside = (u + h >= 0) & (u - h <= W - 1) & (v + h >= 0) & (v - h <= H - 1)
+    if not inside.any():
+        return ZBuffer(np.zeros((H, W), np.uint16), empty, None)
+    u, v, z, inst, h = u[inside].astype(np.int64), v[inside].astype(np.int64), z[inside], inst[inside], h[inside]
+    key = np.rint(z / Z_QUANTUM) * _ID_SCALE + inst
+    uk, rank = np.unique(key, return_inverse=True)
+    dtype = _rank_dtype(uk.size)
+    rank = rank.astype(dtype)
+    empty_rank = dtype(uk.size)
+    rank_img: np.ndarray = np.full((H, W), empty_rank, dtype)
+    lev = _level_of(h)
+    scale = _scale_of(lev)
+    window = None
+    for sc in np.unique(scale).tolist():
+        m = scale == sc
+        win = _splat_cascade(rank_img, u[m], v[m], rank[m], lev[m], int(sc), empty_rank)
+        if win is not None:
+            window = win if window is None else (min(window[0], win[0]), min(window[1], win[1]),
+                                                 max(window[2], win[2]), max(window[3], win[3]))
+    return ZBuffer(rank_img, np.append(uk, EMPTY_KEY), window, np.unique(inst))
+
+
 def render_keys(rs: RenderSet, intr: Intrinsics, T_world_cam: np.ndarray, splat_scale: float = 1.0,
                 near: float = 0.05) -> tuple[np.ndarray, tuple[int, int, int, int] | None]:
     """Z-buffer keys of the instance voxels rendered as square splats.
@@ -340,41 +433,8 @@ def render_keys(rs: RenderSet, intr: Intrinsics, T_world_cam: np.ndarray, splat_
             splat at each pixel, :data:`EMPTY_KEY` where none (see :func:`decode_keys`).
         window: ``(x0, y0, x1, y1)`` (inclusive) bounding all splats, None when nothing is in view.
     """
-    H, W = intr.height, intr.width
-    key_img = np.full((H, W), EMPTY_KEY, np.float64)
-    T = np.asarray(T_world_cam, np.float64)
-    R, t = T[:3, :3], T[:3, 3]
-    vis = _visible_instances(rs, R, t, intr, near)
-    window = None
-    if not vis.any():
-        return key_img, window
-    if vis.all():
-        pts, inst = rs.centres, rs.instance
-    else:
-        sel = np.repeat(vis, np.diff(rs.offsets))
-        pts, inst = rs.centres[sel], rs.instance[sel]
-    pc = (pts - t) @ R
-    z = pc[:, 2]
-    ok = z > near
-    pc, z, inst = pc[ok], z[ok], inst[ok]
-    u = np.rint(pc[:, 0] / z * intr.fx + intr.cx)
-    v = np.rint(pc[:, 1] / z * intr.fy + intr.cy)
-    side = splat_scale * max(intr.fx, intr.fy) * rs.voxel_size / z
-    h = np.maximum(np.ceil((side - 1.0) * 0.5), 0).astype(np.int64)
-    inside = (u + h >= 0) & (u - h <= W - 1) & (v + h >= 0) & (v - h <= H - 1)
-    if not inside.any():
-        return key_img, window
-    u, v, z, inst, h = u[inside].astype(np.int64), v[inside].astype(np.int64), z[inside], inst[inside], h[inside]
-    key = np.rint(z / Z_QUANTUM) * _ID_SCALE + inst
-    lev = _level_of(h)
-    scale = _scale_of(lev)
-    for sc in np.unique(scale).tolist():
-        m = scale == sc
-        win = _splat_cascade(key_img, u[m], v[m], key[m], lev[m], int(sc))
-        if win is not None:
-            window = win if window is None else (min(window[0], win[0]), min(window[1], win[1]),
-                                                 max(window[2], win[2]), max(window[3], win[3]))
-    return key_img, window
+    zb = render_zbuffer(rs, intr, T_world_cam, splat_scale, near)
+    return zb.key_image(), zb.window
 
 
 def decode_keys(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -427,7 +487,7 @@ def _scale_of(h: np.ndarray) -> np.ndarray:
 
 
 def _splat_cascade(key_img: np.ndarray, u: np.ndarray, v: np.ndarray, key: np.ndarray, h: np.ndarray,
-                   scale: int = 1) -> tuple[int, int, int, int] | None:
+                   scale: int = 1, empty: float | int = EMPTY_KEY) -> tuple[int, int, int, int] | None:
     """Min-composite square splats of several half-widths with one canvas (in place).
 
     A min-filter with a ``2a+1`` square followed by one with a ``2b+1`` square is a min-filter
@@ -440,6 +500,9 @@ def _splat_cascade(key_img: np.ndarray, u: np.ndarray, v: np.ndarray, key: np.nd
     which cover at least the full-resolution squares) and upsampled (nearest) at the end: large
     splats cost a fraction, their edges moving outwards by less than ``scale`` pixels
     (``scale <= h / 4``).
+
+    ``key_img`` and ``key`` share a dtype that :func:`cv2.erode` takes (keys or their ranks);
+    ``empty`` is the value of an empty pixel, larger than every key.
 
     Returns:
         The image window ``(x0, y0, x1, y1)`` (inclusive) written, None if none.
@@ -456,7 +519,7 @@ def _splat_cascade(key_img: np.ndarray, u: np.ndarray, v: np.ndarray, key: np.nd
     s = max(int(scale), 1)
     cu, cv, key, hc = cu[ok] // s, cv[ok] // s, key[ok], -(-h[ok] // s)
     gw, gh = -(-cw // s), -(-ch // s)
-    canvas = np.full((gh, gw), EMPTY_KEY, np.float64)
+    canvas = np.full((gh, gw), empty, key_img.dtype)
     levels = np.unique(hc)[::-1]
     order = np.argsort(-hc, kind="stable")
     bounds = np.flatnonzero(np.diff(hc[order])) + 1
@@ -465,7 +528,7 @@ def _splat_cascade(key_img: np.ndarray, u: np.ndarray, v: np.ndarray, key: np.nd
         step = int(levels[k] - (levels[k + 1] if k + 1 < levels.size else 0))
         if step > 0:
             canvas = cv2.erode(canvas, np.ones((2 * step + 1, 2 * step + 1), np.uint8),
-                               borderType=cv2.BORDER_CONSTANT, borderValue=EMPTY_KEY)
+                               borderType=cv2.BORDER_CONSTANT, borderValue=float(empty))
     if s > 1:
         canvas = cv2.resize(canvas, (gw * s, gh * s), interpolation=cv2.INTER_NEAREST)
     out = key_img[y0:y1 + 1, x0:x1 + 1]
@@ -473,14 +536,13 @@ def _splat_cascade(key_img: np.ndarray, u: np.ndarray, v: np.ndarray, key: np.nd
     return x0, y0, x1, y1
 
 
-def occlusion_test(keys: np.ndarray, window: tuple[int, int, int, int] | None, depth: np.ndarray, intr: Intrinsics,
-                   T_world_cam: np.ndarray, lookup: VoxelLookup | None, voxel_size: float, tolerance: float,
-                   tolerance_rel: float, invalid_depth: str = "drop") -> np.ndarray:
+def occlusion_test(zbuffer: ZBuffer, depth: np.ndarray, intr: Intrinsics, T_world_cam: np.ndarray,
+                   lookup: VoxelLookup | None, voxel_size: float, tolerance: float, tolerance_rel: float,
+                   invalid_depth: str = "drop") -> np.ndarray:
     """Labels of the pixels covered by splats (see the module docstring, step 4).
 
     Args:
-        keys: (H, W) z-buffer keys from :func:`render_keys`.
-        window: their window (None: nothing rendered).
+        zbuffer: the frame's z-buffer from :func:`render_zbuffer`.
         depth: (H, W) float32 frame depth (m), 0 or NaN = invalid.
         intr: the frame's intrinsics.
         T_world_cam: (4, 4) camera-to-world transform.
@@ -493,25 +555,31 @@ def occlusion_test(keys: np.ndarray, window: tuple[int, int, int, int] | None, d
     Returns:
         (H, W) int32 labels, -1 where no instance is visible.
     """
-    out = np.full(keys.shape, -1, np.int32)
-    if window is None:
+    out = np.full(zbuffer.ranks.shape, -1, np.int32)
+    if zbuffer.window is None:
         return out
-    x0, y0, x1, y1 = window
+    x0, y0, x1, y1 = zbuffer.window
     win = (slice(y0, y1 + 1), slice(x0, x1 + 1))
-    inst, zz = decode_keys(keys[win])
+    # decode the (few) distinct keys once, then look the window's ranks up
+    inst_of, z_of = decode_keys(zbuffer.keys)
+    thr_of = np.float32(tolerance) + np.float32(tolerance_rel) * z_of  # per key, as it would be per pixel
+    r = zbuffer.ranks[win]
+    r = r if r.dtype == np.uint16 else r.astype(np.int64)
+    inst = np.take(inst_of, r)  # np.take: faster than fancy indexing for small-int indices
     cov = inst >= 0
     dd = np.asarray(depth, np.float32)[win]
     valid = dd > 0  # False for NaN too
     # Empty pixels have a huge z: no depth agrees with them.
-    agree = np.abs(dd - zz) <= np.float32(tolerance) + np.float32(tolerance_rel) * zz
+    diff = np.subtract(dd, np.take(z_of, r))
+    np.abs(diff, out=diff)
+    agree = np.less_equal(diff, np.take(thr_of, r))
     agree &= valid
     if invalid_depth == "keep":
         agree |= cov & ~valid
     res = np.where(agree, inst, np.int32(-1))
     if lookup is not None and lookup.keys.size:
         member = lookup.query_image(dd, x0, y0, intr, T_world_cam, voxel_size, valid & cov)
-        hit = member >= 0
-        res[hit] = member[hit]
+        np.copyto(res, member, where=member >= 0)
     out[win] = res
     return out
 
@@ -526,6 +594,9 @@ class FrameProjection:
         areas: (N,) int64 their pixel counts.
         boxes: (N, 4) float64 tight boxes ``x, y, w, h`` (px, COCO xywh; x + w exclusive).
         rles: N COCO compressed RLEs of the masks.
+        touched: (M,) int64 sorted instances that the frame's result depends on: those with a
+            splat in the image or a pixel from the membership test (kept or not); None when
+            unknown. A projection stays valid after dropping instances none of which it touched.
     """
 
     labels: np.ndarray
@@ -533,6 +604,7 @@ class FrameProjection:
     areas: np.ndarray
     boxes: np.ndarray
     rles: list[dict]
+    touched: np.ndarray | None = None
 
     def __len__(self) -> int:
         return int(self.ids.shape[0])
@@ -557,21 +629,23 @@ def project_frame(rs: RenderSet, depth: np.ndarray, intr: Intrinsics, T_world_ca
     """
     if depth.shape != (intr.height, intr.width):
         raise ValueError(f"depth shape {depth.shape} does not match the intrinsics {intr.width}x{intr.height}")
-    keys, window = render_keys(rs, intr, T_world_cam, splat_scale, near)
-    lab = occlusion_test(keys, window, depth, intr, T_world_cam, rs.lookup, rs.voxel_size, depth_tolerance,
+    zb = render_zbuffer(rs, intr, T_world_cam, splat_scale, near)
+    lab = occlusion_test(zb, depth, intr, T_world_cam, rs.lookup, rs.voxel_size, depth_tolerance,
                          depth_tolerance_rel, invalid_depth)
     counts = np.bincount(lab.reshape(-1) + 1, minlength=rs.num_instances + 1)[1:]
+    # every membership answer is in the label image (it overrides the depth test)
+    touched = np.union1d(zb.instances, np.flatnonzero(counts)).astype(np.int64)
     ids = np.flatnonzero(counts >= max(min_area, 1)).astype(np.int64)
     if ids.size == 0:
         lab[:] = -1
-        return _empty(lab)
+        return _empty(lab, touched)
     if ids.size < np.count_nonzero(counts):
         keep = np.zeros(rs.num_instances + 1, bool)
         keep[ids + 1] = True
         lab = np.where(keep[lab + 1], lab, np.int32(-1))
     rles, boxes, areas = encode_label_image(lab, ids)
-    return FrameProjection(lab, ids, areas, boxes, rles)
+    return FrameProjection(lab, ids, areas, boxes, rles, touched)
 
 
-def _empty(lab: np.ndarray) -> FrameProjection:
-    return FrameProjection(lab, np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 4)), [])
+def _empty(lab: np.ndarray, touched: np.ndarray | None = None) -> FrameProjection:
+    return FrameProjection(lab, np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 4)), [], touched)

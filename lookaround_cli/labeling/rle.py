@@ -10,6 +10,7 @@ module only adds a vectorised encoder that handles every instance of a frame at 
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 
 
@@ -22,11 +23,29 @@ def encode_counts(counts: np.ndarray) -> str:
     Returns:
         The ASCII counts string.
     """
-    c = np.asarray(counts, np.int64)
+    return encode_counts_many([counts])[0]
+
+
+def encode_counts_many(counts: list[np.ndarray]) -> list[str]:
+    """:func:`encode_counts` of several RLEs at once (one vectorised pass over all their runs).
+
+    Args:
+        counts: RLE run lengths, each (M_i,) with M_i >= 1.
+
+    Returns:
+        The ASCII counts strings, in order.
+    """
+    if not counts:
+        return []
+    lens = np.array([len(c) for c in counts], np.int64)
+    c = np.concatenate([np.asarray(x, np.int64) for x in counts])
+    start = np.concatenate([[0], np.cumsum(lens)[:-1]])
+    # delta-code each count against the one two back in the same RLE, from the fourth on
+    pos = np.arange(c.size) - np.repeat(start, lens)
     x = c.copy()
-    if c.size > 3:
-        x[3:] -= c[1:-2]
-    out = np.zeros((x.size, 14), np.int64)
+    d = np.flatnonzero(pos >= 3)
+    x[d] -= c[d - 2]
+    out = np.zeros((x.size, 14), np.uint8)
     n_chunks = np.zeros(x.size, np.int64)
     active = np.ones(x.size, bool)
     for j in range(14):  # 14 * 5 bits covers any int64 delta
@@ -40,7 +59,16 @@ def encode_counts(counts: np.ndarray) -> str:
         n_chunks += active
         active &= more
     keep = np.arange(out.shape[1])[None, :] < n_chunks[:, None]
-    return out[keep].astype(np.uint8).tobytes().decode("ascii")
+    text = out[keep].tobytes().decode("ascii")
+    ends = np.cumsum(np.add.reduceat(n_chunks, start)).tolist()
+    return [text[i:j] for i, j in zip([0] + ends[:-1], ends)]
+
+
+def _column_major(labels: np.ndarray) -> np.ndarray:
+    """(H*W,) the label image in column-major order (OpenCV's transpose when it takes the dtype: several times faster)."""
+    if labels.dtype in (np.int32, np.uint16, np.int16, np.uint8, np.int8) and labels.size:
+        return cv2.transpose(np.ascontiguousarray(labels)).reshape(-1)
+    return np.ascontiguousarray(labels.T).reshape(-1)
 
 
 def encode_label_image(labels: np.ndarray, ids: np.ndarray) -> tuple[list[dict], np.ndarray, np.ndarray]:
@@ -57,7 +85,7 @@ def encode_label_image(labels: np.ndarray, ids: np.ndarray) -> tuple[list[dict],
         areas: (N,) int64 pixel counts.
     """
     H, W = labels.shape
-    flat = np.ascontiguousarray(labels.T).reshape(-1)  # column-major order
+    flat = _column_major(labels)
     n = flat.size
     ids = np.asarray(ids).reshape(-1)
     boxes = np.zeros((ids.size, 4), np.float64)
@@ -76,12 +104,12 @@ def encode_label_image(labels: np.ndarray, ids: np.ndarray) -> tuple[list[dict],
     lo = np.searchsorted(sv, sorted_ids, side="left")
     hi = np.searchsorted(sv, sorted_ids, side="right")
     by_id = {int(i): (int(a), int(b)) for i, a, b in zip(sorted_ids, lo, hi)}
-    out = []
+    all_counts: list[np.ndarray] = []
+    present: list[int] = []
     for j, i in enumerate(ids.tolist()):
         a, b = by_id[int(i)]
         r = sel[a:b]
         if r.size == 0:
-            out.append(dict(empty))
             continue
         s, e = starts[r], ends[r]
         counts = np.empty(2 * s.size + 1, np.int64)
@@ -91,7 +119,8 @@ def encode_label_image(labels: np.ndarray, ids: np.ndarray) -> tuple[list[dict],
         counts[-1] = n - e[-1]
         if counts[-1] == 0:
             counts = counts[:-1]
-        out.append({"size": [H, W], "counts": encode_counts(counts)})
+        all_counts.append(counts)
+        present.append(j)
         c0, r0 = np.divmod(s, H)
         c1, r1 = np.divmod(e - 1, H)
         x0, x1 = int(c0.min()), int(c1.max())
@@ -101,6 +130,9 @@ def encode_label_image(labels: np.ndarray, ids: np.ndarray) -> tuple[list[dict],
         y1 = H - 1 if wraps.any() else int(r1.max())
         boxes[j] = (x0, y0, x1 - x0 + 1, y1 - y0 + 1)
         areas[j] = int((e - s).sum())
+    out = [dict(empty) for _ in ids]
+    for j, text in zip(present, encode_counts_many(all_counts)):
+        out[j] = {"size": [H, W], "counts": text}
     return out, boxes, areas
 
 

@@ -59,15 +59,14 @@ def _normalise(name: str) -> str:
 
 def _category_to_task(categories: list[dict], classes: tuple[str, ...]) -> dict[int, int]:
     """COCO category id -> task label 1..K (categories that are no task class are left out)."""
-    try:
-        from lookaround_cli.detection.class_map import DEFAULT_ALIASES
-    except Exception:  # pragma: no cover - the detection package is optional for labelling
-        DEFAULT_ALIASES = {}
+    from lookaround_cli.detection.class_map import synonyms
+
     names: dict[str, int] = {}
     for k, c in enumerate(classes):
         names[_normalise(c)] = k + 1
-        for alias in DEFAULT_ALIASES.get(_normalise(c), ()):
-            names.setdefault(_normalise(alias), k + 1)
+    for k, c in enumerate(classes):
+        for alias in synonyms(c):
+            names.setdefault(alias, k + 1)
     return {int(c["id"]): names[_normalise(c["name"])] for c in categories if _normalise(c["name"]) in names}
 
 
@@ -81,6 +80,8 @@ class GroundTruthFrame:
         instance_ids: (N,) int64 object ids (``instance_id``/``track_id``, else the annotation id).
         boxes: (N, 4) float64 COCO boxes ``x, y, w, h`` (px).
         areas: (N,) float64 mask areas (px).
+        views: N dicts, each annotation's ``view`` (its viewing conditions, as the simulator
+            records them: :mod:`lookaround_cli.sim.view_factors`), ``{}`` where it has none.
     """
 
     segmentations: list[Any]
@@ -88,6 +89,7 @@ class GroundTruthFrame:
     instance_ids: np.ndarray
     boxes: np.ndarray
     areas: np.ndarray
+    views: list[dict] = field(default_factory=list)
 
     def __len__(self) -> int:
         return int(self.labels.shape[0])
@@ -176,6 +178,7 @@ class GroundTruth:
                 instance_ids=np.array([int(a.get("instance_id", a.get("track_id", a["id"]))) for a in anns], np.int64),
                 boxes=np.array([a.get("bbox", [0, 0, 0, 0]) for a in anns], np.float64).reshape(-1, 4),
                 areas=np.array([float(a.get("area", 0.0)) for a in anns], np.float64),
+                views=[a["view"] if isinstance(a.get("view"), dict) else {} for a in anns],
             )
         return GroundTruth(path, coco, tuple(classes), frames, has_ids, notes)
 
@@ -236,6 +239,10 @@ class NoisyGroundTruthSource(GroundTruthSource):
         kwargs = dict(noise or {})
         kwargs.pop("seed", None)
         kwargs.pop("num_classes", None)
+        if isinstance(kwargs.get("model"), (str, Path)):  # [noise] model = "fitted.json": view-factor noise
+            from lookaround_cli.mapping.noise import FactorNoiseModel
+
+            kwargs["model"] = FactorNoiseModel.load(kwargs["model"])
         try:
             self.noise = ViewDependentNoise(num_classes=len(gt.classes), seed=int(seed), **kwargs)
         except TypeError as e:
@@ -262,14 +269,17 @@ class NoisyGroundTruthSource(GroundTruthSource):
         area = masks.reshape(masks.shape[0], -1).sum(axis=1)
         for n in np.argsort(-area, kind="stable"):  # larger first, smaller objects on top
             inst[masks[n]] = compact[n]
+        # the viewing conditions the recorder stored per annotation (a fitted noise model uses them)
+        factors = {int(compact[n]): g.views[n] for n in range(len(g)) if n < len(g.views) and g.views[n]}
         dets, _, _ = self.noise(inst, self._classes, depth, self.dataset.intrinsics(index),
-                                self.dataset.records[index].T_world_cam, index)
+                                self.dataset.records[index].T_world_cam, index, factors)
         return dets
 
     def describe(self) -> dict[str, Any]:
         d = super().describe()
         d.update(kind="ground truth with view-dependent class noise", seed=self.noise.seed,
-                 noise={k: v for k, v in vars(self.noise).items() if not k.startswith("_")},
+                 noise={k: (v.source or "fitted") if k == "model" and v is not None else v
+                        for k, v in vars(self.noise).items() if not k.startswith("_")},
                  objects_identified_by="instance_id" if self.gt.has_instance_ids else "annotation id (view-independent noise)")
         return d
 

@@ -32,7 +32,8 @@ class LabelSummary:
         reward: episode -> total of the top-down disagreement map (the policy's reward).
         quality: with ground truth: ``{"raw": ..., "labels": ...}`` precision/recall at IoU 0.5
             (:class:`lookaround_cli.evaluation.label_quality.LabelQuality` dicts).
-        timing: stage -> seconds (and frames/s).
+        timing: stage -> seconds (and frames/s; ``projections``: frames projected, counting a frame
+            projected again after the view-support drop twice).
         notes: remarks.
     """
 

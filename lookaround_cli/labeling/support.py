@@ -54,7 +54,8 @@ class ViewSupport:
 
     def keep(self, min_ratio: float) -> np.ndarray:
         """(U,) bool: instances whose support is at least ``min_ratio``; never-labelled ones are
-        kept (they make no label either way)."""
+        kept (they make no label either way).
+        """
         return (self.views == 0) | (self.ratio() >= min_ratio)
 
 

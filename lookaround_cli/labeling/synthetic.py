@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lookaround_cli.classes import DEFAULT_TASK_CLASSES
 from lookaround_cli.geometry.camera import Intrinsics
 from lookaround_cli.io import coco as coco_io
 from lookaround_cli.io.dataset import DatasetWriter
@@ -80,7 +81,8 @@ def shade(instance: np.ndarray, depth: np.ndarray, classes: np.ndarray, seed: in
 
 def write_box_dataset(root: Path | str, episodes: int = 1, frames: int = 24, width: int = 320, height: int = 240,
                       hfov_deg: float = 70.0, jitter: float = 0.1, seed: int = 0, overwrite: bool = False,
-                      scenes: list[BoxScene] | None = None) -> list[SyntheticEpisode]:
+                      scenes: list[BoxScene] | None = None,
+                      classes: tuple[str, ...] = DEFAULT_TASK_CLASSES) -> list[SyntheticEpisode]:
     """Write the synthetic dataset (and its ground truth).
 
     Args:
@@ -93,6 +95,7 @@ def write_box_dataset(root: Path | str, episodes: int = 1, frames: int = 24, wid
         seed: seed of the layouts and poses.
         overwrite: replace an existing dataset.
         scenes: explicit scenes (one per episode) instead of the default one.
+        classes: the ground truth's class names (box class ``k`` is ``classes[k - 1]``).
 
     Returns:
         The episodes (scene, poses, instance id offset: box ``b`` of an episode has the
@@ -100,7 +103,8 @@ def write_box_dataset(root: Path | str, episodes: int = 1, frames: int = 24, wid
     """
     intr = Intrinsics.from_hfov(np.deg2rad(hfov_deg), width, height)
     eps: list[SyntheticEpisode] = []
-    images, anns = [], []
+    images: list[dict] = []
+    anns: list[dict] = []
     offset = 0
     with DatasetWriter(root, overwrite=overwrite, rgb_format="png", source={"kind": "synthetic box scenes", "seed": seed}) as w:
         cam = w.add_camera("cam", intr)
@@ -120,5 +124,5 @@ def write_box_dataset(root: Path | str, episodes: int = 1, frames: int = 24, wid
                 gid = np.where(inst > 0, inst + offset, 0)
                 anns.extend(coco_io.annotations_from_instances(gid, cls_of, image_id, len(anns) + 1, min_area_px=1))
             offset += len(scene.classes)
-        w.write_annotations("ground_truth", coco_io.make_coco(images, anns, info={"description": "synthetic box scenes"}))
+        w.write_annotations("ground_truth", coco_io.make_coco(images, anns, classes, info={"description": "synthetic box scenes"}))
     return eps

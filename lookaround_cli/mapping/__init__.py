@@ -1,1 +1,1 @@
-"""lookaround_cli.mapping"""
+"""lookaround_cli.mapping: the semantic voxel map, 3D instances, disagreement and top-down maps."""

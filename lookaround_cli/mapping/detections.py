@@ -101,8 +101,8 @@ def boxes_from_masks(masks: np.ndarray) -> np.ndarray:
     out = np.zeros((n, 4), np.float32)
     if n == 0:
         return out
-    cols = masks.any(axis=1)  # (N, W)
-    rows = masks.any(axis=2)  # (N, H)
+    cols = np.asarray(masks.any(axis=1))  # (N, W)
+    rows = np.asarray(masks.any(axis=2))  # (N, H)
     nonempty = cols.any(axis=1)
     w, h = cols.shape[1], rows.shape[1]
     x0 = cols.argmax(axis=1)

@@ -4,6 +4,10 @@
   an instance -> class table) into :class:`FrameDetections` whose class distribution depends on
   the viewing direction and distance, so that some views of an object confidently predict a wrong
   class, the way a real detector fails on unusual viewpoints. Seeded and deterministic per view.
+  With a :class:`FactorNoiseModel` (fitted to a real detector's premise measurement by
+  :func:`lookaround_cli.evaluation.noise_fit.fit_factor_noise`) the chance that a view is detected
+  and that its class is right follow how the object is seen instead: distance, angle to its front,
+  truncation and occlusion, plus a per-object difficulty.
 - :class:`BoxScene` is a tiny ray-cast scene (axis-aligned boxes on a floor) that renders depth and
   instance-id images from posed pinhole cameras.
 - :func:`depth_segments` cuts a depth image into surfaces at depth discontinuities, a geometric
@@ -14,14 +18,19 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import json
+import math
+from pathlib import Path
+
 import cv2
 import numpy as np
+from numpy.typing import ArrayLike
 
 from lookaround_cli.geometry.camera import Intrinsics
 from lookaround_cli.mapping.detections import FrameDetections, boxes_from_masks
 
 
-def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 0.0, 1.0)) -> np.ndarray:
+def look_at(eye: ArrayLike, target: ArrayLike, up: ArrayLike = (0.0, 0.0, 1.0)) -> np.ndarray:
     """``T_world_cam`` of an OpenCV optical camera at ``eye`` looking at ``target`` (world z up).
 
     Args:
@@ -176,6 +185,111 @@ def _present_ids(instance: np.ndarray, min_pixels: int) -> np.ndarray:
     return ids[ids > 0]
 
 
+#: the viewing factors a :class:`FactorNoiseModel` may use (names of ``annotations[].view`` keys)
+NOISE_FACTORS = ("distance_m", "front_angle_deg", "box_inside", "mask_visible")
+FACTOR_NOISE_FORMAT = "lookaround-factor-noise"
+
+
+def _logit(p: np.ndarray | float) -> np.ndarray:
+    q = np.clip(np.asarray(p, np.float64), 1e-4, 1 - 1e-4)
+    return np.log(q / (1 - q))
+
+
+@dataclass
+class FactorNoiseModel:
+    """Per-view detection and class noise as a function of how an object is seen.
+
+    For a view with factors ``f`` (some may be unknown):
+    ``logit P(detected) = logit(base_detect) + sum_f detect_logit[f][bin] + y`` and
+    ``logit P(right class | detected) = logit(base_accuracy) + sum_f accuracy_logit[f][bin] + z``,
+    where ``y ~ N(0, object_sigma_detect)`` and ``z ~ N(0, object_sigma)`` are drawn once per
+    object (some objects are hard to find, or to name, from every side). A wrong view predicts the object's fixed confuser class with probability
+    ``confuser_share``, otherwise another class at random. Unknown factors and bins add 0.
+
+    Attributes:
+        bins: factor -> bin edges (``[lo, hi)``).
+        detect_logit, accuracy_logit: factor -> per-bin logit offsets.
+        base_detect, base_accuracy: the probabilities at zero offsets.
+        object_sigma: standard deviation of the per-object logit difficulty of the class.
+        object_sigma_detect: standard deviation of the per-object logit offset of detection.
+        confuser_share: share of wrong views that predict the object's confuser class.
+        right_conf, wrong_conf: ranges of the predicted class's probability in right / wrong views.
+        source: what the model was fitted to.
+    """
+
+    bins: dict[str, tuple[float, ...]]
+    detect_logit: dict[str, tuple[float, ...]]
+    accuracy_logit: dict[str, tuple[float, ...]]
+    base_detect: float
+    base_accuracy: float
+    object_sigma: float = 0.0
+    object_sigma_detect: float = 0.0
+    confuser_share: float = 1.0
+    right_conf: tuple[float, float] = (0.55, 0.95)
+    wrong_conf: tuple[float, float] = (0.5, 0.8)
+    source: str = ""
+
+    def _offset(self, table: dict[str, tuple[float, ...]], factors: dict[str, float]) -> float:
+        out = 0.0
+        for f, offs in table.items():
+            x = factors.get(f)
+            if x is None or not math.isfinite(float(x)):
+                continue
+            edges = self.bins[f]
+            k = int(np.searchsorted(edges, float(x), side="right")) - 1
+            if 0 <= k < len(offs):
+                out += float(offs[k])
+        return out
+
+    def p_detect(self, factors: dict[str, float], object_offset: float = 0.0) -> float:
+        """Probability that a view with these factors is detected (``object_offset``: the object's logit offset)."""
+        x = float(_logit(self.base_detect)) + self._offset(self.detect_logit, factors) + object_offset
+        return float(1.0 / (1.0 + math.exp(-x)))
+
+    def accuracy_logit_of(self, factors: dict[str, float]) -> float:
+        """logit of P(right class | detected) before the object's difficulty."""
+        return float(_logit(self.base_accuracy)) + self._offset(self.accuracy_logit, factors)
+
+    def to_dict(self) -> dict:
+        return {"format": FACTOR_NOISE_FORMAT, "version": 1, "bins": {k: [None if not math.isfinite(x) else x for x in v] for k, v in self.bins.items()},
+                "detect_logit": {k: list(v) for k, v in self.detect_logit.items()},
+                "accuracy_logit": {k: list(v) for k, v in self.accuracy_logit.items()},
+                "base_detect": self.base_detect, "base_accuracy": self.base_accuracy, "object_sigma": self.object_sigma,
+                "object_sigma_detect": self.object_sigma_detect, "confuser_share": self.confuser_share, "right_conf": list(self.right_conf), "wrong_conf": list(self.wrong_conf),
+                "source": self.source}
+
+    @staticmethod
+    def from_dict(d: dict) -> "FactorNoiseModel":
+        if d.get("format") != FACTOR_NOISE_FORMAT:
+            raise ValueError(f"not a {FACTOR_NOISE_FORMAT} document (format {d.get('format')!r})")
+        return FactorNoiseModel(
+            bins={k: tuple(float("inf") if x is None else float(x) for x in v) for k, v in d["bins"].items()},
+            detect_logit={k: tuple(float(x) for x in v) for k, v in d["detect_logit"].items()},
+            accuracy_logit={k: tuple(float(x) for x in v) for k, v in d["accuracy_logit"].items()},
+            base_detect=float(d["base_detect"]), base_accuracy=float(d["base_accuracy"]),
+            object_sigma=float(d.get("object_sigma", 0.0)), object_sigma_detect=float(d.get("object_sigma_detect", 0.0)),
+            confuser_share=float(d.get("confuser_share", 1.0)),
+            right_conf=tuple(d.get("right_conf", (0.55, 0.95))), wrong_conf=tuple(d.get("wrong_conf", (0.5, 0.8))),
+            source=str(d.get("source", "")))
+
+    @staticmethod
+    def load(path: Path | str) -> "FactorNoiseModel":
+        """Read a fitted model (JSON).
+
+        Raises:
+            InputError: the file is missing or is not a fitted noise model.
+        """
+        from lookaround_cli.errors import InputError
+
+        p = Path(path)
+        try:
+            return FactorNoiseModel.from_dict(json.loads(p.read_text()))
+        except FileNotFoundError:
+            raise InputError(f"{p}: no such noise model file (fit one with `python -m benchmarks.premise --fit-noise`)") from None
+        except (ValueError, KeyError, TypeError) as e:
+            raise InputError(f"{p}: not a fitted noise model ({e})") from None
+
+
 @dataclass
 class ViewDependentNoise:
     """Class noise that depends on where an object is seen from.
@@ -198,6 +312,9 @@ class ViewDependentNoise:
         miss_prob: probability that a visible instance is not detected at all.
         min_pixels: instances with fewer visible pixels are not detected.
         seed: random seed.
+        model: a fitted :class:`FactorNoiseModel`; when set, detection and class errors follow the
+            view factors passed to :meth:`__call__` (``wrong_fraction``, ``far_m``,
+            ``random_wrong``, ``miss_prob`` and the confidence ranges are then unused).
     """
 
     num_classes: int
@@ -209,7 +326,15 @@ class ViewDependentNoise:
     miss_prob: float = 0.0
     min_pixels: int = 50
     seed: int = 0
+    model: FactorNoiseModel | None = None
     _per_instance: dict[int, tuple[float, int]] = field(default_factory=dict, repr=False, compare=False)
+
+    def object_difficulty(self, instance_id: int) -> tuple[float, float]:
+        """A fitted model's per-object logit offsets (detection, class), fixed per seed and object."""
+        if self.model is None:
+            return 0.0, 0.0
+        y, z = np.random.default_rng([self.seed, 104729, int(instance_id)]).standard_normal(2)
+        return float(y * self.model.object_sigma_detect), float(z * self.model.object_sigma)
 
     def instance_traits(self, instance_id: int, true_class: int) -> tuple[float, int]:
         """(bad-sector centre azimuth (rad), confuser class) of an instance."""
@@ -228,7 +353,8 @@ class ViewDependentNoise:
         return bool(bad or (self.far_m is not None and distance > self.far_m))
 
     def __call__(self, instance: np.ndarray, instance_classes: np.ndarray, depth: np.ndarray, intr: Intrinsics,
-                 T_world_cam: np.ndarray, frame_index: int) -> tuple[FrameDetections, np.ndarray, np.ndarray]:
+                 T_world_cam: np.ndarray, frame_index: int,
+                 factors: dict[int, dict[str, float]] | None = None) -> tuple[FrameDetections, np.ndarray, np.ndarray]:
         """Noisy detections of one frame.
 
         Args:
@@ -238,6 +364,8 @@ class ViewDependentNoise:
             intr: intrinsics.
             T_world_cam: (4, 4) camera-to-world transform.
             frame_index: index of the frame (part of the seed).
+            factors: instance id -> its view factors in this frame (``distance_m``,
+                ``front_angle_deg``, ``box_inside``, ``mask_visible``), used by a fitted ``model``.
 
         Returns:
             detections: the N noisy detections.
@@ -253,7 +381,7 @@ class ViewDependentNoise:
         for iid in ids:
             rng = np.random.default_rng([self.seed, int(frame_index), int(iid)])
             miss, random_bad = rng.random(2)
-            if miss < self.miss_prob:
+            if self.model is None and miss < self.miss_prob:
                 continue
             pix = np.flatnonzero((flat_inst == iid) & (flat_d > 0))
             if pix.size == 0:
@@ -266,9 +394,24 @@ class ViewDependentNoise:
             azimuth = float(np.arctan2(rel[1], rel[0]))
             true_c = int(instance_classes[iid])
             _, confuser = self.instance_traits(int(iid), true_c)
-            bad = self.is_bad_view(int(iid), true_c, azimuth, float(np.linalg.norm(rel))) or random_bad < self.random_wrong
-            label = confuser if bad else true_c
-            lo, hi = self.wrong_conf if bad else self.right_conf
+            if self.model is not None:
+                fv = dict((factors or {}).get(int(iid), {}))
+                fv.setdefault("distance_m", float(np.linalg.norm(rel)))
+                off_det, off_cls = self.object_difficulty(int(iid))
+                if miss > self.model.p_detect(fv, off_det):
+                    continue
+                p_right = 1.0 / (1.0 + math.exp(-(self.model.accuracy_logit_of(fv) + off_cls)))
+                bad = bool(random_bad >= p_right)
+                if bad and rng.random() >= self.model.confuser_share:
+                    others = [c for c in range(1, K + 1) if c != true_c] or [true_c]
+                    label = int(others[int(rng.integers(len(others)))])
+                else:
+                    label = confuser if bad else true_c
+                lo, hi = self.model.wrong_conf if bad else self.model.right_conf
+            else:
+                bad = self.is_bad_view(int(iid), true_c, azimuth, float(np.linalg.norm(rel))) or random_bad < self.random_wrong
+                label = confuser if bad else true_c
+                lo, hi = self.wrong_conf if bad else self.right_conf
             p_top = float(rng.uniform(lo, hi))
             rest = rng.dirichlet(np.ones(K))  # over background + the K-1 other classes
             probs = np.zeros(K + 1)

@@ -92,7 +92,7 @@ class OccupancyGrid:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.explored.shape  # type: ignore[return-value]
+        return self.explored.shape
 
     def world_to_cell(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Cell indices ``(iy, ix)`` (int64, possibly outside the grid) of (N, 2) world points."""

@@ -255,7 +255,7 @@ def voxel_index_image(depth: np.ndarray, intr: Intrinsics, T_world_cam: np.ndarr
     rx = (np.arange(intr.width) - intr.cx) / intr.fx
     ry = (np.arange(intr.height) - intr.cy) / intr.fy
     itype = np.int32 if float(np.prod(dims.astype(np.float64))) < 2.0**31 else np.int64
-    lin = None
+    lin: np.ndarray | None = None
     w = np.empty(depth.shape, np.float32)
     for a in range(3):
         np.add((R[a, 0] * rx).astype(np.float32)[None, :], (R[a, 1] * ry + R[a, 2]).astype(np.float32)[:, None], out=w)
@@ -268,6 +268,7 @@ def voxel_index_image(depth: np.ndarray, intr: Intrinsics, T_world_cam: np.ndarr
         else:
             lin *= itype(dims[a])
             lin += ia
+    assert lin is not None  # three axes
     return lin
 
 

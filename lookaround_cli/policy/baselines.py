@@ -12,6 +12,7 @@ into actions. Both baselines only pick goals the planner can reach on the curren
 from __future__ import annotations
 
 from dataclasses import dataclass
+from collections.abc import Callable
 from typing import Protocol
 
 import numpy as np
@@ -142,7 +143,7 @@ class FrontierGoals:
 
 
 #: Registered goal pickers by CLI name.
-GOAL_PICKERS = {"random-goals": RandomGoals, "frontier": FrontierGoals}
+GOAL_PICKERS: dict[str, Callable[..., GoalPicker]] = {"random-goals": RandomGoals, "frontier": FrontierGoals}
 
 
 def make_goal_picker(name: str, config: BaselineConfig | None = None) -> GoalPicker:

@@ -19,7 +19,7 @@ import io
 import json
 from dataclasses import asdict, fields
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 import torch
@@ -68,6 +68,7 @@ class LoadedPolicy:
 
 
 def obs_config_from(d: dict[str, Any]) -> ObservationConfig:
+    """The :class:`ObservationConfig` a recorded config table describes (keys it does not know are left out)."""
     names = {f.name for f in fields(ObservationConfig)}
     return ObservationConfig(**{k: v for k, v in d.items() if k in names})
 
@@ -131,10 +132,9 @@ def load_policy(spec: str | Path) -> LoadedPolicy:
     path = resolve_policy_path(spec)
     if path.suffix == ".zip":
         return _load_zip(path)
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as e:  # noqa: BLE001 - any unreadable file is the user's input problem
-        raise InputError(f"{path}: cannot read policy file ({type(e).__name__}: {e})") from None
+    from lookaround_cli.detection.checkpoint import torch_load_safe
+
+    payload = torch_load_safe(path, "goal policy")
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise InputError(f"{path}: not a lookaround goal policy")
     if int(payload.get("version", 0)) > VERSION:
@@ -161,4 +161,4 @@ def _load_zip(path: Path) -> LoadedPolicy:
         model = PPO.load(path, device="cpu")
     except Exception as e:  # noqa: BLE001
         raise InputError(f"{path}: cannot read checkpoint ({type(e).__name__}: {e})") from None
-    return LoadedPolicy(model.policy, obs_cfg, {"explorer": conf.get("explorer", {}), "train": conf}, str(path))
+    return LoadedPolicy(cast(GoalMapPolicy, model.policy), obs_cfg, {"explorer": conf.get("explorer", {}), "train": conf}, str(path))

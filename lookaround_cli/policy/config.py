@@ -110,6 +110,10 @@ class DetectorConfig:
         min_pixels_at_640: smallest visible object detected, in pixels at 640x480 (scaled to the
             image size).
         score_thresh: detection score threshold of a checkpoint detector (None: its own).
+        noise_model: a fitted view-factor noise model (JSON, e.g.
+            ``data_samples/detector/compact_viewdep_noise.json``): the stand-in then detects and
+            misclassifies views by their distance, angle to the object's front, truncation and
+            occlusion, as the detector it was fitted to does (None: the azimuth-sector noise above).
     """
 
     spec: str = "gt-noisy"
@@ -124,6 +128,7 @@ class DetectorConfig:
     miss_prob: float = 0.05
     min_pixels_at_640: int = 400
     score_thresh: float | None = None
+    noise_model: str | None = None
 
 
 @dataclass(frozen=True)

@@ -130,14 +130,25 @@ class GtNoisyDetections:
     name = GT_NOISY
 
     def __init__(self, instance_classes: np.ndarray, num_classes: int, config: DetectorConfig,
-                 intrinsics: Intrinsics) -> None:
+                 intrinsics: Intrinsics, scene=None) -> None:
         self.lut = np.asarray(instance_classes, np.int64)
         self.intrinsics = intrinsics
         w, h = intrinsics.width, intrinsics.height
         min_px = max(1, int(round(config.min_pixels_at_640 * w * h / (640 * 480))))
+        model = None
+        self.probe = None
+        if config.noise_model:
+            from lookaround_cli.mapping.noise import FactorNoiseModel
+
+            model = FactorNoiseModel.load(config.noise_model)
+            if scene is None:
+                raise InputError("detector noise_model needs the simulator scene (the views' factors are computed from it)")
+            from lookaround_cli.sim.view_factors import ViewFactorProbe
+
+            self.probe = ViewFactorProbe(scene, threads=1)
         self.noise = ViewDependentNoise(num_classes, wrong_fraction=config.wrong_fraction, far_m=config.far_m,
                                         random_wrong=config.random_wrong, miss_prob=config.miss_prob,
-                                        min_pixels=min_px, seed=config.noise_seed)
+                                        min_pixels=min_px, seed=config.noise_seed, model=model)
 
     def detect(self, frame: SensorFrame, view_id: int) -> FrameDetections:
         gt = frame.ground_truth
@@ -148,7 +159,11 @@ class GtNoisyDetections:
         ok = (inst > 0) & (inst < self.lut.size)
         task = np.where(ok, inst, 0)
         task = np.where(self.lut[task] > 0, task, 0)
-        dets, _, _ = self.noise(task, self.lut, frame.depth, self.intrinsics, frame.T_world_cam, view_id)
+        factors = None
+        if self.probe is not None:
+            clean = getattr(gt, "depth_clean", None)
+            factors = self.probe.factors(task, clean if clean is not None else frame.depth, frame.T_world_cam, self.intrinsics)
+        dets, _, _ = self.noise(task, self.lut, frame.depth, self.intrinsics, frame.T_world_cam, view_id, factors)
         return dets
 
 
@@ -189,8 +204,8 @@ class CheckpointDetections:
 
 
 def make_detection_source(config: DetectorConfig, instance_classes: np.ndarray | None, num_classes: int,
-                          intrinsics: Intrinsics, task_classes: tuple[str, ...] | None = None) -> DetectionSource:
-    """The detection source a :class:`DetectorConfig` names.
+                          intrinsics: Intrinsics, task_classes: tuple[str, ...] | None = None, scene=None) -> DetectionSource:
+    """The detection source a :class:`DetectorConfig` names (``scene``: the simulator scene, for a fitted noise model).
 
     Raises:
         InputError: ``gt-noisy`` without a scene's instance classes, or a missing checkpoint.
@@ -198,5 +213,5 @@ def make_detection_source(config: DetectorConfig, instance_classes: np.ndarray |
     if config.spec == GT_NOISY:
         if instance_classes is None:
             raise InputError("--detector gt-noisy works only in the simulator (it needs ground-truth instances)")
-        return GtNoisyDetections(instance_classes, num_classes, config, intrinsics)
+        return GtNoisyDetections(instance_classes, num_classes, config, intrinsics, scene)
     return CheckpointDetections(config.spec, task_classes, config.score_thresh)

@@ -51,7 +51,7 @@ def make_sim_explorer(scene: Any, key: str, config: ExplorerConfig, sensor: Sens
                          scene_key=key, color=color)
     if detector is None or config.detector.spec == GT_NOISY:
         detector = make_detection_source(config.detector, scene.instance_class_lut(), len(scene.classes),
-                                         backend.intrinsics, tuple(scene.classes))
+                                         backend.intrinsics, tuple(scene.classes), scene)
     return Explorer(backend, detector, config, len(scene.classes), cache, **kw)
 
 
@@ -133,6 +133,7 @@ class ExploreEnv(gym.Env):
         start = AgentState(*[float(v) for v in options["start"]]) if options.get("start") is not None else None
         ex.reset(start, seed=int(self.np_random.integers(2**31 - 1)))
         self._ex = ex
+        assert ex.map is not None  # reset() builds the map
         self.rewards.reset(ex.map)
         self.episode_return = 0.0
         obs = self.builder.build(ex.map, ex.pose)

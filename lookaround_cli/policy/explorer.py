@@ -211,6 +211,7 @@ class Explorer:
         else:
             if self._plan_grid is None or self._since_replan >= self.config.replan_every:
                 self._refresh_plan_map()
+            assert self._plan_grid is not None
             grid = self._plan_grid
             self._since_replan += 1
         res = self.planner.plan(grid, s.x, s.y, s.yaw)

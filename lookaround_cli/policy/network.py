@@ -35,6 +35,9 @@ class GoalMapExtractor(BaseFeaturesExtractor):
     the soft-argmax goal (x right, y up) in [-1, 1].
     """
 
+    goal_xy: torch.Tensor  # (S/4 * S/4, 2) buffer: the goal cell centres
+    coords: torch.Tensor  # (1, 2, S, S) buffer: CoordConv channels
+
     def __init__(self, observation_space: gym.spaces.Box, width: int = 32, value_dim: int = 128) -> None:
         super().__init__(observation_space, features_dim=2 + value_dim)
         c, s, s2 = observation_space.shape
@@ -89,7 +92,7 @@ class GoalMapPolicy(ActorCriticPolicy):
         kwargs.setdefault("net_arch", dict(pi=[], vf=[64]))
         super().__init__(*args, **kwargs)
 
-    def _build(self, lr_schedule) -> None:  # type: ignore[override]
+    def _build(self, lr_schedule) -> None:
         super()._build(lr_schedule)
         self.action_net = TakeGoal()
         self.optimizer = self.optimizer_class(self.parameters(), lr=lr_schedule(1), **self.optimizer_kwargs)  # type: ignore[call-arg]

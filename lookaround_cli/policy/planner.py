@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import Enum
+from typing import Any
 
 import numpy as np
 import skfmm
@@ -187,7 +188,7 @@ class Planner:
         """Geodesic distance to the (snapped) goal, cached on the grid version."""
         if self.goal is None:
             return None
-        key = (grid.version, grid.shape, tuple(grid.origin), tuple(self.goal))
+        key: tuple[Any, ...] = (grid.version, grid.shape, tuple(grid.origin), tuple(self.goal))
         if self._field is not None and self._field.key[:-1] == key:
             return self._field
         grid.ensure_contains(np.minimum(self.goal, robot_xy) - 0.5, np.maximum(self.goal, robot_xy) + 0.5)

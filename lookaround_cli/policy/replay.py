@@ -106,9 +106,13 @@ def replay(dataset: Path | str, source: GoalSource, out: Path | str, config: Exp
     """
     from lookaround_cli.detection.cache import DetectionCache
 
+    from lookaround_cli.geometry.up_axis import z_up_view
+
     ds = Dataset(dataset)
     if len(ds) == 0:
         raise InputError(f"{ds.root}: the dataset has no frames")
+    if floor_z is None:  # a floor estimated from depth needs a z-up world (a given floor_z is in the file's world)
+        ds, _ = z_up_view(ds)
     name = pick_detections(ds, detections)
     cache = DetectionCache.open(ds, name)
     if len(cache) != len(ds):
@@ -140,9 +144,11 @@ def replay(dataset: Path | str, source: GoalSource, out: Path | str, config: Exp
             dets = cache[i]
             if dets.class_probs.shape[1] != K + 1:
                 raise InputError(f"{cache.root}: frame {i} has {dets.class_probs.shape[1]} class columns, expected {K + 1}")
-            vo = observe_frame(frame.depth, frame.intrinsics, T, dets, config.map)
-            m.add_frame(frame.depth, frame.intrinsics, T, pose, vo)
-            row = {"episode": ep, "frame": i, "stamp_ns": int(frame.stamp_ns), "x": pose[0], "y": pose[1], "yaw": pose[2],
+            depth = frame.depth
+            assert depth is not None  # iter_frames loads depth unless told not to
+            vo = observe_frame(depth, frame.intrinsics, T, dets, config.map)
+            m.add_frame(depth, frame.intrinsics, T, pose, vo)
+            row: dict[str, Any] = {"episode": ep, "frame": i, "stamp_ns": int(frame.stamp_ns), "x": pose[0], "y": pose[1], "yaw": pose[2],
                    "step": k, "disagreement": m.disagreement_total(), "explored_m2": m.explored_m2(),
                    "instances": len(m.instances())}
             trace_rows.append(row)
@@ -159,8 +165,8 @@ def replay(dataset: Path | str, source: GoalSource, out: Path | str, config: Exp
                     import cv2
 
                     (out / "observations").mkdir(exist_ok=True)
-                    ok, buf = cv2.imencode(".png", cv2.cvtColor(observation_picture(source.last_obs), cv2.COLOR_RGB2BGR))
-                    write_bytes_atomic(out / "observations" / f"{_safe(ep)}_{i:06d}.png", buf.tobytes())
+                    ok, png = cv2.imencode(".png", cv2.cvtColor(observation_picture(source.last_obs), cv2.COLOR_RGB2BGR))
+                    write_bytes_atomic(out / "observations" / f"{_safe(ep)}_{i:06d}.png", png.tobytes())
                     n_pics += 1
             done += 1
             if progress is not None:

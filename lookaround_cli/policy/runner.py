@@ -165,7 +165,7 @@ def run_online(scene: Any, scene_key: str, out: Path | str, source: GoalSource, 
     backend = SimBackend(scene, sim_config, scene_key=scene_key, color=True)
     sim = backend.sim
     detector = make_detection_source(config.detector, scene.instance_class_lut(), len(scene.classes), backend.intrinsics,
-                                     tuple(scene.classes))
+                                     tuple(scene.classes), scene)
     ep_name = episode or f"sim-{scene.meta.get('style', 'scene')}-{scene.meta.get('seed', 0)}-{source.name}"
     rcfg = rec.RecordConfig(steps=config.episode_steps, policy=source.name, goal_interval=config.goal_interval, fmt=fmt,
                             compressed=compressed, episode=ep_name, overwrite=overwrite)
@@ -176,6 +176,9 @@ def run_online(scene: Any, scene_key: str, out: Path | str, source: GoalSource, 
     sink = rec._Sink(fmt, target, sim, rcfg, ep_name, source_meta)
     lut = scene.instance_class_lut()
     min_area = rec.min_area_for(sim_config.width, sim_config.height)
+    from lookaround_cli.sim.view_factors import ViewFactorProbe
+
+    probe = ViewFactorProbe(scene)  # per-annotation viewing conditions (annotations[].view)
     images: list[dict] = []
     anns: list[dict] = []
     traj: list[np.ndarray] = []
@@ -186,7 +189,8 @@ def run_online(scene: Any, scene_key: str, out: Path | str, source: GoalSource, 
         k = len(images)
         sink.write(obs)
         images.append(make_image(k, sim_config.width, sim_config.height, "", stamp_ns=int(obs.stamp_ns), step=int(obs.step)))
-        anns.extend(annotations_from_instances(obs.instance, lut, k, len(anns) + 1, min_area))
+        anns.extend(probe.annotate(annotations_from_instances(obs.instance, lut, k, len(anns) + 1, min_area),
+                                   obs.instance, obs.depth_clean, obs.T_world_cam, sim.intrinsics))
         traj.append(frame.state.xy)
         yaws.append(frame.state.yaw)
 

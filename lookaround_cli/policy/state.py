@@ -85,20 +85,20 @@ class ExplorationMap:
 
     def instances(self) -> Instances:
         """The voxel map's instances (26-connected same-class components)."""
-        return self._memo("instances", lambda: extract_instances(self.voxels))  # type: ignore[return-value]
+        return self._memo("instances", lambda: extract_instances(self.voxels))
 
     def instance_scores(self) -> np.ndarray:
         """(U,) disagreement (entropy, nats) of each instance."""
-        return self._memo("scores", lambda: instance_disagreement(self.instances()))  # type: ignore[return-value]
+        return self._memo("scores", lambda: instance_disagreement(self.instances()))
 
     def disagreement_map(self) -> TopDownMap:
         """The top-down disagreement map at ``map_config.topdown_cell`` over all instances (the reward's map)."""
         return self._memo("dmap", lambda: topdown_disagreement(self.instances(), self.instance_scores(),
-                                                               cell=self.map_config.topdown_cell))  # type: ignore[return-value]
+                                                               cell=self.map_config.topdown_cell))
 
     def disagreement_total(self) -> float:
         """The paper's reward ``sum_ij H_t[i, j]`` (cell sum, nats, 5 cm cells by default)."""
-        return self._memo("dtotal", lambda: self.disagreement_map().total())  # type: ignore[return-value]
+        return self._memo("dtotal", lambda: self.disagreement_map().total())
 
     def disagreement_m2(self) -> float:
         """``sum_ij H_t[i, j]`` times the cell area: nats x m^2, independent of the cell size."""
@@ -108,7 +108,7 @@ class ExplorationMap:
         """The disagreement map on the occupancy grid's cells (same origin, cell and shape)."""
         g = self.grid
         return self._memo("dgrid", lambda: topdown_disagreement(self.instances(), self.instance_scores(), cell=g.cell_m,
-                                                                origin=g.origin, shape=g.shape))  # type: ignore[return-value]
+                                                                origin=g.origin, shape=g.shape))
 
     def instance_footprint_on_grid(self) -> np.ndarray:
         """(H, W) bool occupancy-grid cells under any instance (confident or not)."""
@@ -117,7 +117,7 @@ class ExplorationMap:
             ones = np.ones(len(inst))
             g = self.grid
             return topdown_disagreement(inst, ones, cell=g.cell_m, origin=g.origin, shape=g.shape).values > 0
-        return self._memo("foot", fn)  # type: ignore[return-value]
+        return self._memo("foot", fn)
 
     def seal_voxels(self, threshold: float = 0.9) -> int:
         """Voxels whose best object-class score exceeds ``threshold`` (SEAL's reward)."""
@@ -126,7 +126,7 @@ class ExplorationMap:
             if len(v) == 0:
                 return 0
             return int((v.prob_max[:, 1:].max(axis=1) > threshold).sum())
-        return self._memo(f"seal{threshold}", fn)  # type: ignore[return-value]
+        return self._memo(f"seal{threshold}", fn)
 
     def inconsistent_voxels(self, min_prob: float = 0.5) -> int:
         """Voxels predicted as two or more object classes (each with probability >= ``min_prob``)."""
@@ -135,7 +135,7 @@ class ExplorationMap:
             if len(v) == 0:
                 return 0
             return int(((v.prob_max[:, 1:] >= min_prob).sum(axis=1) >= 2).sum())
-        return self._memo(f"cur{min_prob}", fn)  # type: ignore[return-value]
+        return self._memo(f"cur{min_prob}", fn)
 
     def explored_m2(self) -> float:
         return self.grid.explored_area_m2()

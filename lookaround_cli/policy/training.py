@@ -26,7 +26,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from lookaround_cli.config_file import to_jsonable
 from lookaround_cli.errors import InputError, OutputExistsError
@@ -193,8 +193,11 @@ def train(scenes: list[SceneRef], out: Path | str, config: TrainConfig | None = 
     if resume and not (ck / "latest.zip").is_file():
         raise InputError(f"--resume: no checkpoint in {ck} (train without --resume first)")
     if not resume and run.exists() and any(run.iterdir()):
-        if not overwrite:
+        from lookaround_cli.io.output_dir import output_kind, prepare_output_dir
+
+        if not overwrite and output_kind(run) == "explore-train":
             raise OutputExistsError(f"{run}: output exists; choose another --out, pass --resume to continue or --overwrite")
+        prepare_output_dir(run, overwrite, ("explore-train",))
         shutil.rmtree(run)
     run.mkdir(parents=True, exist_ok=True)
     if resume and (run / "config.json").is_file():
@@ -252,7 +255,7 @@ def train(scenes: list[SceneRef], out: Path | str, config: TrainConfig | None = 
     train_meta = {"command": command, "scenes": [s.key for s in scenes], "steps": cb.frames, "episodes": cb.episodes,
                   "wall_s_total": summary["wall_s_total"], "ppo": to_jsonable(cfg.ppo), "seed": cfg.seed,
                   "sensor": to_jsonable(cfg.sensor)}
-    pol = export_policy(model.policy, cfg.explorer.observation, run / "policy.pt", policy_kwargs_for(cfg),
+    pol = export_policy(cast(GoalMapPolicy, model.policy), cfg.explorer.observation, run / "policy.pt", policy_kwargs_for(cfg),
                         to_jsonable(cfg.explorer), train_meta)
     save_reward_curve(read_log(run), run / "reward_curve.png",
                       f"PPO, reward '{cfg.explorer.reward.kind}', {len(scenes)} scene(s), {cb.frames} steps")

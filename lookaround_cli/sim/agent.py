@@ -115,7 +115,7 @@ def camera_mount(height_m: float, pitch_deg: float = 0.0, forward_m: float = 0.0
     p = math.radians(pitch_deg)
     c, s = math.cos(p), math.sin(p)
     T_bl = np.eye(4)
-    T_bl[:3, :3] = [[c, 0, s], [0, 1, 0], [-s, 0, c]]  # rotation about +y: positive pitch looks down
+    T_bl[:3, :3] = [[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]]  # rotation about +y: positive pitch looks down
     T_bl[:3, 3] = (forward_m, 0.0, height_m)
     T_lo = np.eye(4)
     T_lo[:3, :3] = R_LINK_OPTICAL

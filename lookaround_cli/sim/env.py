@@ -48,7 +48,7 @@ class SimEnv(gym.Env):
         self.stop_ends_episode = stop_ends_episode
         self.render_mode = render_mode
         h, w = self.sim.intrinsics.height, self.sim.intrinsics.width
-        obs = {
+        obs: dict[str, spaces.Space] = {
             "rgb": spaces.Box(0, 255, (h, w, 3), np.uint8),
             "depth": spaces.Box(0.0, 65.535, (h, w), np.float32),  # the 16-bit millimetre range
             "pose": spaces.Box(-1e4, 1e4, (4, 4), np.float32),

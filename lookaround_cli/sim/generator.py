@@ -10,6 +10,7 @@ The same seed and style always give the same scene.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -117,34 +118,65 @@ class _Builder:
             idx = cache[alias]
         elif alias == "cardboard":
             rgb = np.asarray(_CARDBOARD[int(rng.integers(len(_CARDBOARD)))]) * rng.uniform(0.9, 1.1)
-            self.materials.append(Material(tuple(float(v) for v in np.clip(rgb, 0, 1)), "plain", 0.3, 0.15, seed=int(rng.integers(1 << 20))))
+            rgb01 = np.clip(rgb, 0, 1)
+            self.materials.append(Material((float(rgb01[0]), float(rgb01[1]), float(rgb01[2])), "plain", 0.3, 0.15, seed=int(rng.integers(1 << 20))))
             idx = len(self.materials) - 1
         else:
             m = self.style.material(alias, rng)
             if base == "ceramic2":
-                m = Material(tuple(float(v) * 0.75 for v in m.rgb), m.kind, m.scale, m.strength, m.rgb2, m.seed)
+                m = dataclasses.replace(m, rgb=(float(m.rgb[0]) * 0.75, float(m.rgb[1]) * 0.75, float(m.rgb[2]) * 0.75))
             self.materials.append(m)
             idx = len(self.materials) - 1
         if cache is not None:
             cache[role] = idx
         return idx
 
-    def new_instance(self, category: str, room: int | None, template: str | None = None) -> int:
+    def new_instance(self, category: str, room: int | None, template: str | None = None, yaw: float | None = None) -> int:
         i = self.next_id
         self.next_id += 1
         cls = DEFAULT_TASK_CLASSES.index(category) + 1 if category in DEFAULT_TASK_CLASSES else 0
-        self.instances[i] = Instance(i, category, cls, None if room is None else f"room{room}", template)
+        self.instances[i] = Instance(i, category, cls, None if room is None else f"room{room}", template,
+                                     None if yaw is None else float(math.remainder(yaw, 2 * math.pi)))
         return i
 
     def add_object(self, tpl: Template, x: float, y: float, yaw: float, z: float, room: int) -> int:
-        inst = self.new_instance(tpl.category, room, tpl.name)
+        inst = self.new_instance(tpl.category, room, tpl.name, yaw)
         cache: dict[str, int] = {}
+        view = self.style.view
+        back = view.back_roles.get(tpl.category) if view is not None else None
+        side = view.side_roles.get(tpl.category) if view is not None else None
         for p in tpl.parts:
             mat = p.material if p.material is not None else self.material(p.role, cache)
-            self.mesh.add(place(p.vertices, yaw, (x, y, z)), p.triangles, inst, mat)
+            verts = place(p.vertices, yaw, (x, y, z))
+            if (back or side) and p.material is None and p.role not in ("screen", "foliage", "soil"):
+                self._add_sided(p, verts, inst, mat, back, side, cache)
+            else:
+                self.mesh.add(verts, p.triangles, inst, mat)
         for s in tpl.surfaces:
             self.supports.append({"room": room, "x": x, "y": y, "yaw": yaw, "z": z + s.z, "rect": s.rect, "items": [], "owner": inst})
         return inst
+
+    def _add_sided(self, p, verts: np.ndarray, inst: int, mat: int, back: str | None, side: str | None,
+                   cache: dict[str, int]) -> None:
+        """Add a part whose back (local -y) and side (local +-x) faces take their own materials.
+
+        Real furniture looks unlike itself from behind (a TV's ventilated plastic back, a couch's
+        plain back panel): the faces are split by their local normal, so the difference is in the
+        object, the same from every viewpoint that sees that face.
+        """
+        lv = np.asarray(p.vertices, np.float64)
+        t = np.asarray(p.triangles, np.int64)
+        n = np.cross(lv[t[:, 1]] - lv[t[:, 0]], lv[t[:, 2]] - lv[t[:, 0]])
+        n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+        group = np.zeros(len(t), np.int8)  # 0 front/top, 1 back, 2 side
+        if back:
+            group[n[:, 1] < -0.7] = 1
+        if side:
+            group[(np.abs(n[:, 0]) > 0.7) & (group == 0)] = 2
+        for g, role in ((0, None), (1, back), (2, side)):
+            sel = group == g
+            if sel.any():
+                self.mesh.add(verts, t[sel], inst, mat if role is None else self.material(role, cache))
 
     # ------------------------------------------------------------------ footprint raster
     def footprint(self, x: float, y: float, yaw: float, w: float, d: float, margin: float = 0.0) -> np.ndarray:
@@ -403,6 +435,13 @@ def _dis(b: _Builder, category: str) -> Template:
     return DISTRACTOR_TEMPLATES[category](b.rng, float(b.rng.uniform(*b.style.size_range)))
 
 
+def _free(b: _Builder, tpl: Template, p: float) -> Template:
+    """``tpl`` standing free in the room (its back visible) with probability ``p`` (view-dependent styles only)."""
+    if b.style.view is None or p <= 0 or not b.rng.random() < p:
+        return tpl
+    return dataclasses.replace(tpl, placement="free")
+
+
 def _place_tv(b: _Builder, room: int) -> None:
     tv = _task(b, "tv")
     if tv.placement == "wall_mount":
@@ -412,7 +451,9 @@ def _place_tv(b: _Builder, room: int) -> None:
     cab = _dis(b, "tv cabinet")
     if cab.size[0] < tv.size[0] + 0.1:
         cab = DISTRACTOR_TEMPLATES["tv cabinet"](b.rng, 1.0)
-    if b.place(cab, room) is not None:
+    if b.style.view is not None:
+        cab = _free(b, cab, b.style.view.free_tv)
+    if b.place(cab, room, free_margin=0.5 if cab.placement == "free" else 0.0) is not None:
         b.place_on(tv, b.supports[-1], centred=True)
 
 
@@ -459,8 +500,15 @@ def _furnish(b: _Builder, room: int, kind: str, has_kitchen: bool) -> None:
     def plant() -> Template:
         return _task(b, "potted plant")
 
+    def couch() -> None:
+        tpl = _task(b, "couch")
+        if b.style.view is not None:
+            tpl = _free(b, tpl, b.style.view.free_couch)
+        if b.place(tpl, room, free_margin=0.5 if tpl.placement == "free" else 0.0) is None and tpl.placement == "free":
+            b.place(dataclasses.replace(tpl, placement="wall"), room)
+
     if kind == "living":
-        b.place(_task(b, "couch"), room)
+        couch()
         _place_tv(b, room)
         if not has_kitchen:
             _place_dining(b, room)
@@ -507,7 +555,7 @@ def _furnish(b: _Builder, room: int, kind: str, has_kitchen: bool) -> None:
         if _maybe(b, 0.7):
             b.place(plant(), room)
         if _maybe(b, 0.4):
-            b.place(_task(b, "couch"), room)
+            couch()
         if _maybe(b, 0.3):
             _place_tv(b, room)
     # Clutter on whatever surfaces this room got, then a rug.
@@ -516,6 +564,12 @@ def _furnish(b: _Builder, room: int, kind: str, has_kitchen: bool) -> None:
             b.place_on(_dis(b, "clutter"), sup)
     if kind in ("living", "bedroom", "study") and _maybe(b, 0.7):
         b.place(_dis(b, "rug"), room, tries=20)
+    if b.style.view is not None and b.style.view.occluders > 0:
+        # Free-standing floor items that partly hide furniture from some viewpoints.
+        for _ in range(int(rng.poisson(b.style.view.occluders))):
+            cat = ("box", "floor clutter", "chair", "lamp", "stool")[int(rng.integers(5))]
+            tpl = _dis(b, cat)
+            b.place(dataclasses.replace(tpl, placement="free") if tpl.placement != "free" else tpl, room, tries=20)
 
 
 def generate_apartment(seed: int, style: str | Style = "source", config: GeneratorConfig | None = None) -> Scene:
@@ -523,7 +577,8 @@ def generate_apartment(seed: int, style: str | Style = "source", config: Generat
 
     Args:
         seed: random seed; the same seed and style always give the same scene.
-        style: a style name (``source``, ``target``, ``shifted``, ``mild``, ``plain``) or a :class:`Style`.
+        style: a style name (``source``, ``target``, ``shifted``, ``mild``, ``plain``, ``viewdep-source``,
+            ``viewdep-target``) or a :class:`Style`.
         config: generator options.
 
     Returns:
@@ -560,7 +615,7 @@ def generate_apartment(seed: int, style: str | Style = "source", config: Generat
     scene = Scene(
         vertices=V, triangles=F, tri_instance=inst, tri_material=mat, instances=b.instances, materials=b.materials,
         classes=DEFAULT_TASK_CLASSES, lights=lights, lighting=st.lighting, camera=st.camera,
-        depth_noise=st.depth_noise, color_noise=st.color_noise, floor_z=0.0, rooms=rooms,
+        depth_noise=st.depth_noise, color_noise=st.color_noise, floor_z=0.0, rooms=rooms, view=st.view,
         meta={"style": st.name, "seed": int(seed), "attempt": attempt, "generator": f"lookaround-apartment-{GENERATOR_VERSION}",
               "size_m": [lay.width, lay.depth, lay.height], "doors": [d.__dict__ | {"rooms": list(d.rooms)} for d in lay.doors]},
     )

@@ -32,6 +32,9 @@ class Door:
 
 @dataclass
 class Split:
+    """A cut of the floor plan into two rooms: the wall line ``x = c`` (``axis="x"``) or ``y = c``
+    (``axis="y"``) over ``[lo, hi]`` (m)."""
+
     axis: str
     c: float
     lo: float

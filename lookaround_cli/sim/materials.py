@@ -28,6 +28,9 @@ class Material:
         strength: pattern contrast in [0, 1].
         rgb2: secondary colour of the pattern (grout, second tile, stripe); default: darker base.
         seed: per-material offset of the noise so two objects of one colour still differ.
+        specular: Blinn-Phong specular strength (0: matte, the original families).
+        shininess: Blinn-Phong exponent.
+        reflect: strength of the mirror reflection (0: none).
     """
 
     rgb: tuple[float, float, float]
@@ -36,6 +39,9 @@ class Material:
     strength: float = 0.1
     rgb2: tuple[float, float, float] | None = None
     seed: int = 0
+    specular: float = 0.0
+    shininess: float = 0.0
+    reflect: float = 0.0
 
     def __post_init__(self) -> None:
         if self.kind not in KIND_ID:
@@ -46,12 +52,16 @@ class Material:
              "strength": float(self.strength), "seed": int(self.seed)}
         if self.rgb2 is not None:
             d["rgb2"] = [round(float(c), 4) for c in self.rgb2]
+        for k in ("specular", "shininess", "reflect"):  # written only when set: matte scenes stay as they were
+            if getattr(self, k):
+                d[k] = float(getattr(self, k))
         return d
 
     @staticmethod
     def from_dict(d: dict) -> "Material":
         return Material(tuple(d["rgb"]), d.get("kind", "plain"), float(d.get("scale", 0.5)), float(d.get("strength", 0.1)),
-                        tuple(d["rgb2"]) if d.get("rgb2") is not None else None, int(d.get("seed", 0)))
+                        tuple(d["rgb2"]) if d.get("rgb2") is not None else None, int(d.get("seed", 0)),
+                        float(d.get("specular", 0.0)), float(d.get("shininess", 0.0)), float(d.get("reflect", 0.0)))
 
 
 def srgb_to_linear(c: np.ndarray) -> np.ndarray:
@@ -74,6 +84,7 @@ class MaterialTable:
         kind: (M + 1,) int texture kind ids; the last row is the "no hit" sentinel.
         base, second: (M + 1, 3) float32 linear colours.
         scale, strength, seed: (M + 1,) float32 parameters.
+        specular, shininess, reflect: (M + 1,) float32 gloss parameters (0 on the sentinel row).
     """
 
     def __init__(self, materials: list[Material]) -> None:
@@ -84,7 +95,11 @@ class MaterialTable:
         self.scale = np.ones(n + 1, np.float32)
         self.strength = np.zeros(n + 1, np.float32)
         self.seed = np.zeros(n + 1, np.float32)
+        self.specular = np.zeros(n + 1, np.float32)
+        self.shininess = np.zeros(n + 1, np.float32)
+        self.reflect = np.zeros(n + 1, np.float32)
         for i, m in enumerate(materials):
+            self.specular[i], self.shininess[i], self.reflect[i] = m.specular, m.shininess, m.reflect
             self.kind[i] = KIND_ID[m.kind]
             base = np.asarray(m.rgb, float)
             self.base[i] = srgb_to_linear(base)
@@ -93,6 +108,7 @@ class MaterialTable:
             self.strength[i] = float(m.strength)
             self.seed[i] = float(m.seed % 1009) * 7.31
         self.emissive = self.kind == KIND_ID["emissive"]
+        self.glossy = (self.specular > 0) | (self.reflect > 0)
         self.inv_scale = (1.0 / self.scale).astype(np.float32)
         #: amplitude of the low-frequency brightness variation every pixel gets
         self.noise_amp = np.where(self.kind == KIND_ID["plain"], self.strength, 0.05).astype(np.float32)

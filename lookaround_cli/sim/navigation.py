@@ -43,7 +43,7 @@ class NavGrid:
 
     @property
     def shape(self) -> tuple[int, int]:
-        return self.traversable.shape  # type: ignore[return-value]
+        return self.traversable.shape
 
     def world_to_cell(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Cell indices (iy, ix) of (N, 2) world points (may lie outside the grid)."""
@@ -220,6 +220,5 @@ def compute_nav_grid(vertices: np.ndarray, triangles: np.ndarray, floor_z: float
         piy = ((pts[:, 1] - oy) * inv).astype(np.int64)
         ok = (piy >= 0) & (piy < h) & (pix >= 0) & (pix < w)
         occ[piy[ok] * w + pix[ok]] = True
-    occ = occ.reshape(h, w)
-    grid.traversable = floor.reshape(h, w) & ~occ
+    grid.traversable = floor.reshape(h, w) & ~occ.reshape(h, w)
     return grid

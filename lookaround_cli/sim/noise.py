@@ -9,6 +9,7 @@ vignetting. Both keep the conventions of the rest of the package: depth (H, W) f
 
 from __future__ import annotations
 
+import functools
 from dataclasses import asdict, dataclass, field
 
 import cv2
@@ -161,6 +162,16 @@ def apply_depth_noise(depth: np.ndarray, rng: "np.random.Generator | NoisePool",
     return out
 
 
+@functools.lru_cache(maxsize=8)
+def _vignette(h: int, w: int, strength: float) -> np.ndarray:
+    """(H, W) float32 vignetting gain (computed once per image size and strength)."""
+    yy, xx = np.ogrid[:h, :w]
+    r2 = ((xx - (w - 1) / 2) / (w / 2)) ** 2 + ((yy - (h - 1) / 2) / (h / 2)) ** 2
+    out = (1.0 - strength * np.clip(r2 / 2.0, 0, 1)).astype(np.float32)
+    out.setflags(write=False)
+    return out
+
+
 def apply_color_noise(rgb: np.ndarray, rng: "np.random.Generator | NoisePool", cfg: ColorNoiseConfig) -> np.ndarray:
     """Noisy copy of a clean colour image.
 
@@ -183,9 +194,7 @@ def apply_color_noise(rgb: np.ndarray, rng: "np.random.Generator | NoisePool", c
         grey = x.mean(axis=2, keepdims=True)
         x = grey + (x - grey) * np.float32(cfg.saturation)
     if cfg.vignette > 0:
-        yy, xx = np.ogrid[:h, :w]
-        r2 = ((xx - (w - 1) / 2) / (w / 2)) ** 2 + ((yy - (h - 1) / 2) / (h / 2)) ** 2
-        x *= (1.0 - cfg.vignette * np.clip(r2 / 2.0, 0, 1)).astype(np.float32)[:, :, None]
+        x *= _vignette(h, w, float(cfg.vignette))[:, :, None]
     if cfg.blur_sigma_px > 0:
         x = cv2.GaussianBlur(x, (0, 0), cfg.blur_sigma_px)
     n = _normal(rng, x.shape)

@@ -108,7 +108,7 @@ def read_ply(path: Path | str) -> dict[str, dict[str, np.ndarray]]:
         # Fast path: one list property of constant length 3 (triangles), scalars anywhere.
         lists = [p for p in props if p[0] == "list"]
         if len(lists) == 1 and count > 0:
-            fields = []
+            fields: list[tuple] = []  # numpy structured-dtype fields (name, type[, shape])
             for p in props:
                 if p[0] == "scalar":
                     fields.append((p[1], end + p[2]))
@@ -184,7 +184,7 @@ def write_ply(path: Path | str, vertices: np.ndarray, triangles: np.ndarray,
     vp = dict(vertex_props or {})
     fp = dict(face_props or {})
     vdt = [("x", "<f4"), ("y", "<f4"), ("z", "<f4")] + [(k, "<" + np.asarray(a).dtype.str[1:]) for k, a in vp.items()]
-    fdt = [("n", "u1"), ("vertex_indices", "<i4", (3,))] + [(k, "<" + np.asarray(a).dtype.str[1:]) for k, a in fp.items()]
+    fdt: list[tuple] = [("n", "u1"), ("vertex_indices", "<i4", (3,))] + [(k, "<" + np.asarray(a).dtype.str[1:]) for k, a in fp.items()]
     va = np.empty(len(v), dtype=vdt)
     va["x"], va["y"], va["z"] = v[:, 0], v[:, 1], v[:, 2]
     for k, a in vp.items():

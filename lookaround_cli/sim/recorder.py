@@ -35,7 +35,7 @@ import cv2
 import numpy as np
 
 from lookaround_cli import __version__
-from lookaround_cli.errors import InputError, OutputExistsError
+from lookaround_cli.errors import InputError
 from lookaround_cli.io.atomic import write_json_atomic
 from lookaround_cli.io.coco import annotations_from_instances, make_coco, make_image
 from lookaround_cli.io.dataset import DatasetWriter
@@ -45,6 +45,7 @@ from lookaround_cli.sim.driver import DriverConfig, GoalDriver
 from lookaround_cli.sim.scene import Scene
 from lookaround_cli.sim.simulator import Observation, SimConfig, Simulator
 from lookaround_cli.sim.topdown import draw_trajectory, render_topdown
+from lookaround_cli.sim.view_factors import ViewFactorProbe
 
 Progress = Callable[[int, int], None]
 
@@ -110,11 +111,9 @@ def min_area_for(width: int, height: int, at_640: int = 100) -> int:
 
 
 def _prepare(out: Path, overwrite: bool) -> Path:
-    if out.exists():
-        if not overwrite:
-            raise OutputExistsError(f"{out}: output exists; choose another --out or pass --overwrite")
-        if out.is_dir() and not ((out / "metadata.yaml").exists() or (out / "dataset.json").exists() or not any(out.iterdir())):
-            raise OutputExistsError(f"{out}: exists and is not a lookaround log or dataset; refusing to overwrite it")
+    from lookaround_cli.io.output_dir import prepare_output_dir
+
+    prepare_output_dir(out, overwrite, ("sim-log", "dataset"))
     out.parent.mkdir(parents=True, exist_ok=True)
     # A hidden folder beside the target holds a bag directory of the final name (rosbag2 names
     # its storage file after the directory), which is renamed into place when complete.
@@ -247,7 +246,9 @@ def record(scene: Scene, out: Path | str, sim_config: SimConfig | None = None, c
               "steps": cfg.steps, "noise": scfg.noise, "pose_source": "simulator ground truth"}
     sink = _Sink(cfg.fmt, target, sim, cfg, episode, source)
     lut = scene.instance_class_lut()
-    images, anns = [], []
+    probe = ViewFactorProbe(scene)  # per-annotation viewing conditions (annotations[].view)
+    images: list[dict] = []
+    anns: list[dict] = []
     traj, yaws = [], []
     collisions, length = 0, 0.0
     try:
@@ -258,6 +259,7 @@ def record(scene: Scene, out: Path | str, sim_config: SimConfig | None = None, c
             sink.write(obs)
             images.append(make_image(k, scfg.width, scfg.height, "", stamp_ns=int(obs.stamp_ns), step=int(obs.step)))
             new = annotations_from_instances(obs.instance, lut, k, len(anns) + 1, min_area)
+            probe.annotate(new, obs.instance, obs.depth_clean, obs.T_world_cam, sim.intrinsics)
             anns += new
             traj.append(sim.state.xy)
             yaws.append(sim.state.yaw)
@@ -333,11 +335,14 @@ def write_testset(scene: Scene, out: Path | str, n: int, sim_config: SimConfig |
     rng = np.random.default_rng([scfg.seed, 3])
     min_area = min_area_for(scfg.width, scfg.height)
     out = Path(out)
-    if out.exists() and any(out.iterdir()) and not overwrite:
-        raise OutputExistsError(f"{out}: output exists; choose another --out or pass --overwrite")
+    from lookaround_cli.io.output_dir import prepare_output_dir
+
+    prepare_output_dir(out, overwrite, ("dataset",))
     lut = scene.instance_class_lut()
     episode = f"testset-{scene.meta.get('style', 'scene')}-{scene.meta.get('seed', 0)}"
-    images, anns = [], []
+    probe = ViewFactorProbe(scene)
+    images: list[dict] = []
+    anns: list[dict] = []
     source = {"simulator": f"lookaround {__version__}", "scene": dict(scene.meta), "kind": "testset",
               "noise": scfg.noise, "pose_source": "simulator ground truth"}
     with DatasetWriter(out, overwrite=overwrite, rgb_format="png", source=source) as ds:
@@ -347,7 +352,8 @@ def write_testset(scene: Scene, out: Path | str, n: int, sim_config: SimConfig |
             rec = ds.add_frame(rgb=obs.rgb, depth_m=obs.depth, T_world_cam=obs.T_world_cam, stamp_ns=sim.stamp_ns(k),
                                camera="camera", episode=episode)
             images.append(make_image(k, scfg.width, scfg.height, rec.rgb, stamp_ns=int(rec.stamp_ns)))
-            anns += annotations_from_instances(obs.instance, lut, k, len(anns) + 1, min_area)
+            anns += probe.annotate(annotations_from_instances(obs.instance, lut, k, len(anns) + 1, min_area),
+                                   obs.instance, obs.depth_clean, obs.T_world_cam, sim.intrinsics)
             if progress is not None:
                 progress(k + 1, n)
         ds.write_annotations("ground_truth", make_coco(images, anns, scene.classes, _gt_images_info(scene, sim, {"kind": "testset"})))

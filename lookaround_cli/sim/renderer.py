@@ -13,6 +13,13 @@ lights are static, so irradiance is computed once per vertex of a render mesh wh
 split to at most ``max_edge_m`` and interpolated per pixel with the hit's barycentric
 coordinates (Gouraud); textures, depth and labels are per pixel. Triangle ids reported are those
 of the scene, not of the split mesh.
+
+Scenes with a :class:`~lookaround_cli.sim.styles.ViewStyle` (the ``viewdep`` family) add what makes
+a surface look different from different directions: Blinn-Phong highlights from the room's lamp
+and the window light on glossy materials, a mirror reflection ray per pixel of reflective
+materials (screens, metal: they pick up windows and lamps), then per view an auto-exposure gain and
+a grey-world white balance (a bright window in view darkens the rest), and veiling glare (light
+above a threshold spills into its neighbourhood). Scenes without one render exactly as before.
 """
 
 from __future__ import annotations
@@ -90,6 +97,11 @@ def rotate_rays(dcam: np.ndarray, R: np.ndarray) -> np.ndarray:
         col += y * Rf[j, 1]
         col += Rf[j, 2]
     return out
+
+
+def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N,) row-wise dot products of two (N, 3) arrays (no BLAS)."""
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
 
 
 def split_large_triangles(vertices: np.ndarray, triangles: np.ndarray, max_edge_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -213,7 +225,11 @@ class Renderer:
         lamp_v = lamp_term[:, :, None] * lamp_col  # (m, 3 vertices, 3 colours)
         rest_v = np.repeat(rest[:, None, :], 3, axis=1)
         lamp_v[emis] = 0.0
-        rest_v[emis] = gain
+        rest_v[emis] = gain * (sc.view.emissive_gain if sc.view is not None else 1.0)
+        self._gain = gain
+        self._lamp_col = lamp_col.astype(np.float32)
+        self._sun_col = sun_col.astype(np.float32)
+        self._sun_dir = sun.astype(np.float32)
 
         def table(vals: np.ndarray) -> np.ndarray:
             """(m + 1, 9): value at vertex 0, then the differences to vertices 1 and 2 (sentinel row 0)."""
@@ -286,8 +302,8 @@ class Renderer:
         if shading if shading is not None else self.config.shading:
             use_shadows = self.scene.lighting.shadows if (shadows if shadows is not None else self.config.shadows) is None \
                 else (shadows if shadows is not None else self.config.shadows)
-            rgb = self._shade(origin, dirs, depth, rtri, out["primitive_uvs"].numpy(), out["primitive_normals"].numpy(),
-                              bool(use_shadows)).reshape(h, w, 3)
+            args = (origin, dirs, depth, rtri, out["primitive_uvs"].numpy(), out["primitive_normals"].numpy(), bool(use_shadows))
+            rgb = (self._shade(*args) if self.scene.view is None else self._shade_view(*args, h, w)).reshape(h, w, 3)
         tri = np.take(self._parent, rtri)
         return RenderOutput(depth.reshape(h, w), rgb, inst.reshape(h, w), cls.reshape(h, w), tri.reshape(h, w))
 
@@ -326,3 +342,125 @@ class Renderer:
         alb *= irr
         np.clip(alb, 0, 4095, out=alb)
         return np.take(self._lut, alb.astype(np.int16))
+
+    # ------------------------------------------------------------------ view-dependent shading
+    def _radiance(self, origin: np.ndarray, d: np.ndarray, t: np.ndarray, rtri: np.ndarray, uv: np.ndarray,
+                  nrm: np.ndarray, shadows: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(N, 3) float32 diffuse radiance (tone-map table units), hit points and material ids."""
+        p = d * t[:, None]
+        p += origin
+        mat = np.take(self.tri_material, rtri)
+        axis = np.take(self.tri_axis, rtri)
+        pa = np.where(axis == 0, p[:, 1], p[:, 0])
+        pb = np.where(axis == 2, p[:, 1], p[:, 2])
+        rad = albedo(self.materials, mat, pa, pb, p[:, 2])
+        if shadows:
+            L = np.take(self.tri_light_pos, rtri, axis=0)
+            L -= p
+            sgn = np.where(np.einsum("ij,ij->i", nrm, d) > 0, np.float32(-2e-3), np.float32(2e-3))
+            srays = np.empty((len(t), 6), np.float32)
+            srays[:, :3] = p + nrm * sgn[:, None]
+            srays[:, 3:] = L
+            occ = self.rc.test_occlusions(self._o3d.core.Tensor.from_numpy(srays), tnear=0.0, tfar=0.995,
+                                          nthreads=self.config.threads).numpy()
+            irr = self._interp(self._irr_rest, rtri, uv)
+            irr += self._interp(self._irr_lamp, rtri, uv) * (~occ)[:, None]
+        else:
+            irr = self._interp(self._irr_all, rtri, uv)
+        rad *= irr
+        return rad, p, mat
+
+    def _gloss(self, rad: np.ndarray, origin: np.ndarray, d: np.ndarray, p: np.ndarray, rtri: np.ndarray,
+               mat: np.ndarray, nrm: np.ndarray) -> None:
+        """Add Blinn-Phong highlights and mirror reflections to ``rad`` in place (glossy pixels only)."""
+        mt = self.materials
+        sel = np.flatnonzero(np.take(mt.glossy, mat))
+        if not len(sel):
+            return
+        m = mat[sel]
+        ks = np.take(mt.specular, m)
+        kr = np.take(mt.reflect, m)
+        shin = np.take(mt.shininess, m)
+        ds = np.take(d, sel, axis=0)  # np.take: several times faster than fancy row indexing
+        v = ds * (np.float32(-1.0) / np.sqrt(_dot(ds, ds)))[:, None]
+        n = np.take(nrm, sel, axis=0)
+        n *= np.where(_dot(n, v) < 0, np.float32(-1), np.float32(1))[:, None]  # face the camera
+        ps = np.take(p, sel, axis=0)
+        L = np.take(self.tri_light_pos, np.take(rtri, sel), axis=0)
+        L -= ps
+        d2 = _dot(L, L)
+        d2 += np.float32(1e-6)
+        L *= (np.float32(1.0) / np.sqrt(d2))[:, None]
+        falloff = np.float32(self.scene.lighting.lamp_falloff_m ** 2)
+        sx, sy, sz = (np.float32(c) for c in self._sun_dir)
+        # lamp: half vector L + v; sun: v + sun (a directional light)
+        hl = L + v
+        c_l = _dot(n, hl) / np.sqrt(np.maximum(_dot(hl, hl), np.float32(1e-12)))
+        c_l[_dot(n, L) <= 0] = 0
+        hs = v.copy()
+        hs[:, 0] += sx
+        hs[:, 1] += sy
+        hs[:, 2] += sz
+        c_s = _dot(n, hs) / np.sqrt(np.maximum(_dot(hs, hs), np.float32(1e-12)))
+        c_s[(n[:, 0] * sx + n[:, 1] * sy + n[:, 2] * sz) <= 0] = 0
+        w_l = np.exp(shin * np.log(np.maximum(c_l, np.float32(1e-6))))
+        w_l *= ks / (np.float32(1.0) + d2 / falloff)
+        w_s = np.exp(shin * np.log(np.maximum(c_s, np.float32(1e-6))))
+        w_s *= ks
+        spec = w_l[:, None] * self._lamp_col[None, :]
+        spec += w_s[:, None] * self._sun_col[None, :]
+        refl = np.flatnonzero(kr > 0)
+        if len(refl):
+            r_n, r_v = np.take(n, refl, axis=0), np.take(v, refl, axis=0)
+            rd = (2 * _dot(r_n, r_v))[:, None] * r_n - r_v
+            rays = np.empty((len(refl), 6), np.float32)
+            rays[:, :3] = np.take(ps, refl, axis=0) + r_n * np.float32(2e-3)
+            rays[:, 3:] = rd
+            hit = self.rc.cast_rays(self._o3d.core.Tensor.from_numpy(rays), nthreads=self.config.threads)
+            h_tri = hit["primitive_ids"].numpy().view(np.int32)
+            h_mat = np.take(self.tri_material, h_tri)
+            # Flat approximation of what the mirror sees: the hit surface's base colour times its
+            # irradiance at the first vertex (windows and lamps: their emission).
+            seen = np.take(mt.base, h_mat, axis=0) * np.take(self._irr_all, h_tri, axis=0)[:, 0:3]
+            spec[refl] += seen * kr[refl, None]
+        if rad.flags.c_contiguous:  # add by flat element index: faster than rad[sel] += spec
+            flat = rad.reshape(-1)
+            flat[((sel * 3)[:, None] + np.arange(3)).ravel()] += spec.ravel()
+        else:  # pragma: no cover - _radiance returns a fresh contiguous buffer
+            rad[sel] += spec
+
+    def _expose(self, rad: np.ndarray, h: int, w: int) -> np.ndarray:
+        """Per-view auto-exposure, white balance and glare; (N, 3) uint8 sRGB (``rad`` is overwritten)."""
+        import cv2
+
+        vs = self.scene.view
+        img = rad.reshape(h, w, 3)
+        sub = img[::4, ::4].reshape(-1, 3)
+        m = sub.mean(0) / np.float32(4095.0) + np.float32(1e-4)
+        lum = float(0.2126 * m[0] + 0.7152 * m[1] + 0.0722 * m[2])
+        gain = np.ones(3, np.float32)
+        if vs.auto_exposure > 0:
+            lo, hi = vs.exposure_range
+            gain *= np.float32(np.clip((vs.exposure_key / lum) ** vs.auto_exposure, lo, hi))
+        if vs.white_balance > 0:
+            wb = (m.mean() / m) ** np.float32(vs.white_balance)
+            wb /= 0.2126 * wb[0] + 0.7152 * wb[1] + 0.0722 * wb[2]
+            gain *= wb.astype(np.float32)
+        img *= gain  # rad is this render's own buffer
+        if vs.glare_strength > 0:
+            thr = np.float32(vs.glare_threshold * 4095.0)
+            small = cv2.resize(img, (max(w // 4, 1), max(h // 4, 1)), interpolation=cv2.INTER_AREA)
+            bright = np.maximum(small - thr, 0)
+            if bright.any():
+                sigma = vs.glare_sigma_px * w / 320.0 / 4.0
+                halo = cv2.GaussianBlur(bright, (0, 0), sigma)
+                img += cv2.resize(halo, (w, h), interpolation=cv2.INTER_LINEAR) * np.float32(vs.glare_strength)
+        np.clip(img, 0, 4095, out=img)
+        return np.take(self._lut, img.reshape(-1, 3).astype(np.int16))
+
+    def _shade_view(self, origin: np.ndarray, d: np.ndarray, t: np.ndarray, rtri: np.ndarray, uv: np.ndarray,
+                    nrm: np.ndarray, shadows: bool, h: int, w: int) -> np.ndarray:
+        """(N, 3) uint8 colours with the scene's view-dependent appearance."""
+        rad, p, mat = self._radiance(origin, d, t, rtri, uv, nrm, shadows)
+        self._gloss(rad, origin, d, p, rtri, mat, nrm)
+        return self._expose(rad, h, w)

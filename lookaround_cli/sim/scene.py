@@ -26,13 +26,13 @@ import numpy as np
 
 from lookaround_cli import __version__
 from lookaround_cli.classes import DEFAULT_TASK_CLASSES
-from lookaround_cli.errors import InputError, OutputExistsError
+from lookaround_cli.errors import InputError
 from lookaround_cli.io.atomic import write_json_atomic
 from lookaround_cli.sim.materials import Material
 from lookaround_cli.sim.navigation import NavGrid
 from lookaround_cli.sim.noise import ColorNoiseConfig, DepthNoiseConfig
 from lookaround_cli.sim.ply import read_ply, write_ply
-from lookaround_cli.sim.styles import CameraStyle, LightingStyle
+from lookaround_cli.sim.styles import CameraStyle, LightingStyle, ViewStyle
 
 SCENE_FORMAT = "lookaround-scene"
 SCENE_VERSION = 1
@@ -48,6 +48,9 @@ class Instance:
         class_id: task class index (1..K) or 0 for background.
         room: name of the room it stands in, when known.
         template: the part template it was built from, when generated.
+        yaw: heading of the object's front (rad, about z from +x): its front faces world
+            ``(-sin yaw, cos yaw, 0)`` (the template's local +y); None when unknown (structure,
+            imported meshes).
     """
 
     id: int
@@ -55,6 +58,13 @@ class Instance:
     class_id: int = 0
     room: str | None = None
     template: str | None = None
+    yaw: float | None = None
+
+    def front(self) -> np.ndarray | None:
+        """(2,) unit world x-y direction the object's front faces, or None when unknown."""
+        if self.yaw is None:
+            return None
+        return np.array([-np.sin(self.yaw), np.cos(self.yaw)])
 
     def to_dict(self) -> dict:
         d = {"id": self.id, "category": self.category, "class_id": self.class_id}
@@ -62,6 +72,8 @@ class Instance:
             d["room"] = self.room
         if self.template is not None:
             d["template"] = self.template
+        if self.yaw is not None:
+            d["yaw"] = float(self.yaw)
         return d
 
 
@@ -114,6 +126,7 @@ class Scene:
         nav: traversable floor (computed on generation/import).
         rooms: rooms of a generated apartment (empty for imported meshes).
         meta: provenance (style, seed, generator, source file).
+        view: view-dependent appearance (gloss, auto-exposure, glare, motion blur), or None.
     """
 
     vertices: np.ndarray
@@ -132,6 +145,7 @@ class Scene:
     nav: NavGrid | None = None
     rooms: list[Room] = field(default_factory=list)
     meta: dict = field(default_factory=dict)
+    view: ViewStyle | None = None
 
     def validate(self) -> "Scene":
         """Check array shapes and id ranges.
@@ -199,8 +213,9 @@ class Scene:
             OutputExistsError: if ``out`` exists, is not empty and ``overwrite`` is false.
         """
         out = Path(out)
-        if out.exists() and (not out.is_dir() or any(out.iterdir())) and not overwrite:
-            raise OutputExistsError(f"{out}: output exists; choose another --out or pass --overwrite")
+        from lookaround_cli.io.output_dir import prepare_output_dir
+
+        prepare_output_dir(out, overwrite, ("scene",))
         self.validate()
         tmp = out.parent / f".{out.name}.partial-{os.getpid()}"
         if tmp.exists():
@@ -227,6 +242,8 @@ class Scene:
                 "rooms": [r.to_dict() for r in self.rooms],
                 "meta": self.meta,
             }
+            if self.view is not None:
+                meta["view"] = self.view.to_dict()
             if self.nav is not None:
                 cv2.imwrite(str(tmp / "nav.png"), self.nav.traversable.astype(np.uint8) * 255)
                 meta["nav"] = dict(self.nav.to_meta(), file="nav.png")
@@ -275,7 +292,8 @@ class Scene:
         tris = f["vertex_indices"].astype(np.int32)
         inst = f.get("instance", np.zeros(len(tris), np.int32)).astype(np.int32)
         mat = f.get("material", np.zeros(len(tris), np.int32)).astype(np.int32)
-        instances = {int(d["id"]): Instance(int(d["id"]), str(d["category"]), int(d.get("class_id", 0)), d.get("room"), d.get("template"))
+        instances = {int(d["id"]): Instance(int(d["id"]), str(d["category"]), int(d.get("class_id", 0)), d.get("room"), d.get("template"),
+                                            float(d["yaw"]) if d.get("yaw") is not None else None)
                      for d in meta.get("instances", [])}
         materials = [Material.from_dict(d) for d in meta.get("materials", [])] or [Material((0.7, 0.7, 0.7))]
         nav = None
@@ -297,5 +315,6 @@ class Scene:
             lighting=LightingStyle.from_dict(meta.get("lighting", {})), camera=cam, depth_noise=depth_noise,
             color_noise=ColorNoiseConfig(**cn), floor_z=float(meta.get("floor_z", 0.0)), nav=nav,
             rooms=[Room(d["name"], d["kind"], tuple(d["rect"])) for d in meta.get("rooms", [])], meta=dict(meta.get("meta", {})),
+            view=ViewStyle.from_dict(meta["view"]) if meta.get("view") else None,
         )
         return scene.validate()

@@ -116,6 +116,7 @@ class Simulator:
         self.renderer = Renderer(scene, RenderConfig(shadows=cfg.shadows))
         self.agent = Agent(scene.nav, cfg.agent, np.random.default_rng([cfg.seed, 1]))
         self.step_count = 0
+        self._prev_T: np.ndarray | None = None
 
     @property
     def state(self) -> AgentState:
@@ -132,6 +133,7 @@ class Simulator:
         """Start an episode at ``state`` (default: a random free pose) and observe."""
         self.agent.reset(state if state is not None else self.agent.random_state())
         self.step_count = 0
+        self._prev_T = None
         return self.observe()
 
     def step(self, action: Action | int) -> tuple[Observation, MoveResult]:
@@ -141,19 +143,46 @@ class Simulator:
         return self.observe(), res
 
     def observe(self) -> Observation:
-        """Render the current view."""
-        return self.render_at(self.camera_pose(), self.stamp_ns(), self.step_count,
-                              base_pose(self.agent.state, self.scene.floor_z))
+        """Render the current view (with motion blur from the previous one, for styles that have it)."""
+        T = self.camera_pose()
+        obs = self.render_at(T, self.stamp_ns(), self.step_count, base_pose(self.agent.state, self.scene.floor_z),
+                             prev_T_world_cam=self._prev_T)
+        self._prev_T = T
+        return obs
+
+    def motion_blur_px(self, T_prev: np.ndarray, T_now: np.ndarray) -> float:
+        """Horizontal blur length (px) of a frame whose camera turned from ``T_prev`` to ``T_now``.
+
+        The turn is assumed uniform over one frame period; the shutter is open for the style's
+        ``exposure_s`` of it, so the image smears over ``fx * angle * exposure_s / period`` pixels.
+        """
+        vs = self.scene.view
+        if vs is None or vs.exposure_s <= 0:
+            return 0.0
+        R = np.asarray(T_prev, float)[:3, :3].T @ np.asarray(T_now, float)[:3, :3]
+        angle = abs(math.atan2(R[0, 2], R[2, 2]))  # about the optical y axis (the turn)
+        return float(self.intrinsics.fx * angle * vs.exposure_s / (self.config.frame_period_ns * 1e-9))
 
     def render_at(self, T_world_cam: np.ndarray, stamp_ns: int = 0, step: int = 0,
-                  T_world_base: np.ndarray | None = None, noise: bool | None = None) -> Observation:
-        """Render an arbitrary camera pose (with the configured noise; ``noise`` overrides both sensors)."""
+                  T_world_base: np.ndarray | None = None, noise: bool | None = None,
+                  prev_T_world_cam: np.ndarray | None = None) -> Observation:
+        """Render an arbitrary camera pose (with the configured noise; ``noise`` overrides both sensors).
+
+        ``prev_T_world_cam``, the pose one frame earlier, adds the motion blur of the turn between
+        them (styles with a shutter time only).
+        """
         out = self.renderer.render(T_world_cam, self.intrinsics)
         cfg = self.config
         base = cfg.noise if noise is None else noise
         noisy_depth = base if (noise is not None or cfg.depth_noise is None) else cfg.depth_noise
         noisy_color = base if (noise is not None or cfg.color_noise is None) else cfg.color_noise
         rgb, depth = out.rgb, out.depth
+        if prev_T_world_cam is not None and rgb is not None:
+            k = int(round(self.motion_blur_px(prev_T_world_cam, T_world_cam)))
+            if k >= 2:
+                import cv2
+
+                rgb = cv2.blur(rgb, (k, 1))
         if (noisy_depth or noisy_color) and self.noise_pool is None:
             self.noise_pool = NoisePool(np.random.default_rng([cfg.seed, 4]), 1 << 20)
         if noisy_color:

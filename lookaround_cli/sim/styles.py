@@ -5,6 +5,13 @@ furniture is built from (and their size range), the lighting, the camera (height
 and the sensor noise. The ``source`` family plays the role of the detector's training world (the
 paper's COCO-pretrained detector) and ``target`` the robot's own environment; ``plain`` is an
 untextured, noise-free family for tests.
+
+The ``viewdep-source`` / ``viewdep-target`` family adds the causes that make a detector's errors
+depend on the viewpoint (a :class:`ViewStyle`): glossy materials (Blinn-Phong highlights and
+mirror reflections of windows and lamps on screens and metal), per-view auto-exposure and white
+balance, veiling glare around bright windows and lamps, motion blur while turning, objects whose
+backs and sides look unlike their fronts, free-standing furniture (seen from behind) and floor
+clutter that partly occludes.
 """
 
 from __future__ import annotations
@@ -64,6 +71,68 @@ class LightingStyle:
 
 
 @dataclass
+class ViewStyle:
+    """View-dependent appearance and layout of the ``viewdep`` family (None on the other styles).
+
+    Attributes:
+        gloss: material role -> ``(specular, shininess, reflect)``: Blinn-Phong specular
+            strength (linear, relative to the light), its exponent, and the strength of a mirror
+            reflection (one ray per glossy pixel; picks up windows and lamps).
+        emissive_gain: brightness of windows and lamps relative to white (> 1 saturates and glares).
+        auto_exposure: strength of the per-view exposure (0 off, 1 full): the gain brings the mean
+            luminance of the view to ``exposure_key``, within ``exposure_range``.
+        exposure_key: target mean linear luminance in [0, 1].
+        exposure_range: smallest and largest auto-exposure gain.
+        white_balance: strength of the per-view grey-world white balance (0 off, 1 full).
+        glare_threshold: linear luminance above which light spills into its neighbourhood.
+        glare_strength: amount of the spilled light that is added back.
+        glare_sigma_px: width of the glare halo at 320 px image width (px).
+        exposure_s: shutter time (s) for motion blur while the camera turns (0: no blur).
+        back_roles: task category -> material role of its back (local -y) faces.
+        side_roles: task category -> material role of its side (local +-x) faces.
+        free_couch: probability that a couch stands free in the room (its back visible) instead of
+            against a wall.
+        free_tv: probability that a TV's cabinet stands free in the room.
+        occluders: mean number of extra free-standing floor items (boxes, baskets, chairs, lamps)
+            per room, which partly hide furniture from some viewpoints.
+    """
+
+    gloss: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    emissive_gain: float = 1.0
+    auto_exposure: float = 0.0
+    exposure_key: float = 0.18
+    exposure_range: tuple[float, float] = (0.5, 2.5)
+    white_balance: float = 0.0
+    glare_threshold: float = 1.0
+    glare_strength: float = 0.0
+    glare_sigma_px: float = 12.0
+    exposure_s: float = 0.0
+    back_roles: dict[str, str] = field(default_factory=dict)
+    side_roles: dict[str, str] = field(default_factory=dict)
+    free_couch: float = 0.0
+    free_tv: float = 0.0
+    occluders: float = 0.0
+
+    def to_dict(self) -> dict:
+        return {k: ({kk: list(vv) if isinstance(vv, tuple) else vv for kk, vv in v.items()} if isinstance(v, dict)
+                    else list(v) if isinstance(v, tuple) else v) for k, v in self.__dict__.items()}
+
+    @staticmethod
+    def from_dict(d: dict) -> "ViewStyle":
+        base = ViewStyle()
+        kw = {}
+        for k, v in d.items():
+            if not hasattr(base, k):
+                continue
+            if k == "gloss":
+                v = {r: tuple(float(x) for x in g) for r, g in v.items()}
+            elif isinstance(v, list):
+                v = tuple(v)
+            kw[k] = v
+        return ViewStyle(**kw)
+
+
+@dataclass
 class CameraStyle:
     """Camera mounting and optics.
 
@@ -119,6 +188,7 @@ class Style:
         camera: the camera.
         depth_noise, color_noise: the sensor noise.
         apartment: the layout ranges.
+        view: view-dependent appearance and layout (None: none, the original families).
     """
 
     name: str
@@ -133,6 +203,7 @@ class Style:
     depth_noise: DepthNoiseConfig = field(default_factory=DepthNoiseConfig)
     color_noise: ColorNoiseConfig = field(default_factory=ColorNoiseConfig)
     apartment: ApartmentStyle = field(default_factory=ApartmentStyle)
+    view: ViewStyle | None = None
 
     def material(self, role: str, rng: np.random.Generator) -> Material:
         """Sample a material for a role (``wall``, ``fabric``, ``foliage``...).
@@ -150,8 +221,9 @@ class Style:
         if kind in ("tiles", "checker", "stripes"):
             alt = np.asarray(pal[int(rng.integers(len(pal)))], float)
             second = tuple(np.clip(0.5 * alt + 0.5 * rgb * 0.55, 0, 1)) if kind != "tiles" else tuple(np.clip(rgb * 0.6 + 0.25, 0, 1))
+        gloss = self.view.gloss.get(role, (0.0, 0.0, 0.0)) if self.view is not None else (0.0, 0.0, 0.0)
         return Material(tuple(float(c) for c in rgb), kind, float(scale * rng.uniform(0.8, 1.25)), float(strength),
-                        second, int(rng.integers(1 << 20)))
+                        second, int(rng.integers(1 << 20)), *(float(g) for g in gloss))
 
     def pick_template(self, category: str, rng: np.random.Generator, available: list[str]) -> str:
         """Choose a template of ``category`` by this style's weights (uniform when unset)."""
@@ -334,7 +406,54 @@ _MILD = dataclasses.replace(
     description="source-style scenes under target-style light, camera and sensor noise",
     lighting=_TARGET.lighting, camera=_TARGET.camera, depth_noise=_TARGET.depth_noise, color_noise=_TARGET.color_noise)
 
-STYLES: dict[str, Style] = {s.name: s for s in (_SOURCE, _TARGET, _SHIFTED, _MILD, _PLAIN)}
+# The view-dependent family (issue 19): the same world looks and reads differently from different
+# viewpoints, for the reasons real photos do. ``viewdep-source`` is the off-the-shelf detector's
+# training world (it is trained on photo-like views only, see :mod:`lookaround_cli.sim.photo_views`);
+# ``viewdep-target`` is the robot's world: the same furniture and colours (the gap is the viewpoint,
+# not the decor) under dimmer, warmer lamps, seen from the robot's low camera with a noisier sensor.
+_VIEW = ViewStyle(
+    gloss={"leather": (0.5, 40.0, 0.0), "metal": (0.9, 60.0, 0.35), "ceramic": (0.7, 80.0, 0.15),
+           "screen": (1.2, 120.0, 0.55), "wood": (0.25, 25.0, 0.0), "wood_dark": (0.3, 30.0, 0.0),
+           "floor_tile": (0.35, 60.0, 0.0), "floor_wood": (0.2, 30.0, 0.0), "pot": (0.3, 30.0, 0.0),
+           "tv_back": (0.4, 20.0, 0.0), "foliage": (0.15, 12.0, 0.0)},
+    emissive_gain=3.0, auto_exposure=0.85, exposure_key=0.2, exposure_range=(0.35, 3.0), white_balance=0.7,
+    glare_threshold=0.9, glare_strength=0.35, glare_sigma_px=14.0, exposure_s=0.012,
+    back_roles={"couch": "couch_back", "tv": "tv_back", "toilet": "toilet_back", "bed": "bed_back"},
+    side_roles={"couch": "couch_side", "tv": "tv_back"},
+    free_couch=0.6, free_tv=0.35, occluders=2.0)
+
+_VIEWDEP_SOURCE = dataclasses.replace(
+    _SOURCE, name="viewdep-source",
+    description="source-style apartments with view-dependent appearance (gloss, auto-exposure, white balance, glare, "
+                "motion blur), objects whose backs differ from their fronts, free-standing furniture and floor clutter",
+    palettes=dict(_SOURCE.palettes,
+                  couch_back=_c("B4AA96", "8C8C8C", "D2C8B4", "5A5A55"),
+                  couch_side=_c("AA9A82", "6E6E73", "3C3C3C"),
+                  tv_back=_c("2A2A2A", "D2D2D2", "505055"),
+                  toilet_back=_c("C8C8C3", "B4B4AF"),
+                  bed_back=_c("8C6E50", "B4A08C", "3C3228")),
+    textures=dict(_SOURCE.textures,
+                  couch_back=(("plain", 0.5, 0.1), ("fabric", 0.3, 0.3)),
+                  couch_side=(("plain", 0.5, 0.15),),
+                  tv_back=(("stripes", 0.03, 0.35), ("plain", 0.3, 0.1)),
+                  toilet_back=(("plain", 0.3, 0.05),),
+                  bed_back=(("planks", 0.1, 0.4), ("plain", 0.4, 0.1))),
+    lighting=LightingStyle(ambient=0.25, lamp_intensity=1.0, lamp_color=(1.0, 0.9, 0.75), sun_direction=(0.5, 0.3, -0.8),
+                           sun_intensity=0.4, sun_color=(0.85, 0.92, 1.1), exposure=1.0),
+    apartment=dataclasses.replace(_SOURCE.apartment, clutter=2.0),
+    view=_VIEW)
+
+_VIEWDEP_TARGET = dataclasses.replace(
+    _VIEWDEP_SOURCE, name="viewdep-target",
+    description="viewdep-source apartments under dimmer, warmer lamps, seen by a robot camera (0.88 m, 79 degrees) "
+                "with a noisier sensor",
+    lighting=LightingStyle(ambient=0.2, lamp_intensity=0.9, lamp_color=(1.0, 0.82, 0.6), lamp_falloff_m=2.2,
+                           sun_direction=(-0.6, 0.5, -0.6), sun_intensity=0.45, sun_color=(0.85, 0.92, 1.1), exposure=1.0),
+    camera=CameraStyle(height_m=0.88, hfov_deg=79.0, pitch_deg=0.0),
+    depth_noise=_TARGET.depth_noise,
+    color_noise=ColorNoiseConfig(read_std=0.01, shot_std=0.02, exposure_jitter=0.0, vignette=0.2))
+
+STYLES: dict[str, Style] = {s.name: s for s in (_SOURCE, _TARGET, _SHIFTED, _MILD, _PLAIN, _VIEWDEP_SOURCE, _VIEWDEP_TARGET)}
 
 
 def get_style(name: str) -> Style:

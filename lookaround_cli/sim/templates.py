@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lookaround_cli.sim.mesh import Part, box, box_from_bounds, cylinder, ellipsoid, rot_z
+from lookaround_cli.sim.mesh import Part, box_from_bounds, cylinder, ellipsoid, rot_z
 
 #: Placement kinds: ``wall`` (back against a wall), ``corner`` (near a wall or in a corner),
 #: ``free`` (anywhere in the room), ``surface`` (on a support surface), ``wall_mount`` (hung on a

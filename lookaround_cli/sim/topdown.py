@@ -100,7 +100,7 @@ def render_topdown(scene: Scene, px_per_m: float = 40.0, show_nav: bool = True, 
         iy, ix = scene.nav.world_to_cell(np.stack([x.ravel(), y.ravel()], 1))
         gh, gw = free.shape
         ok = (iy >= 0) & (iy < gh) & (ix >= 0) & (ix < gw)
-        m = np.zeros(h * w, bool)
+        m: np.ndarray = np.zeros(h * w, bool)
         m[ok] = free[iy[ok], ix[ok]]
         m = m.reshape(h, w)
         img[m] = (0.65 * img[m] + 0.35 * np.array([120, 255, 120])).astype(np.uint8)

@@ -335,7 +335,7 @@ def read_class_table(path: Path) -> dict[str, str]:
             if len(t) == 2 and not line.lstrip().startswith("#"):
                 out[t[0]] = t[1].strip()
         if not out:
-            raise InputError(f"{path}: class table is neither JSON nor 'id name' lines")
+            raise InputError(f"{path}: class table is neither JSON nor 'id name' lines") from None
         return out
     if isinstance(d, dict) and isinstance(d.get("instances"), list):
         return {str(e.get("id", e.get("instance_id"))): str(e.get("category", e.get("class", e.get("label")))) for e in d["instances"]}

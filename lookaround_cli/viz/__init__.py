@@ -1,1 +1,1 @@
-"""lookaround_cli.viz"""
+"""lookaround_cli.viz: pictures: PNG overlays, maps, PLY export, optional rerun recordings."""

@@ -116,6 +116,7 @@ def save_occupancy_png(explored: np.ndarray, obstacle: np.ndarray, origin: np.nd
         trajectory_xy: optional (T, 2) camera positions.
     """
     from matplotlib.figure import Figure
+    from matplotlib.artist import Artist
     from matplotlib.patches import Patch
 
     img = np.full(explored.shape + (3,), 0.6)
@@ -134,7 +135,7 @@ def save_occupancy_png(explored: np.ndarray, obstacle: np.ndarray, origin: np.nd
     fig = Figure(figsize=(6.4, 5.4))
     ax = fig.add_subplot(1, 1, 1)
     ax.imshow(img, origin="lower", extent=(x0, x0 + nx * cell, y0, y0 + ny * cell), interpolation="nearest")
-    handles = [Patch(facecolor=(0.6,) * 3, label="unknown"), Patch(facecolor="white", edgecolor="k", label="free"),
+    handles: list[Artist] = [Patch(facecolor=(0.6,) * 3, label="unknown"), Patch(facecolor="white", edgecolor="k", label="free"),
                Patch(facecolor="black", label="obstacle")]
     if trajectory_xy is not None and len(trajectory_xy):
         t = np.asarray(trajectory_xy)
@@ -150,7 +151,8 @@ def save_occupancy_png(explored: np.ndarray, obstacle: np.ndarray, origin: np.nd
 
 def class_legend(classes: tuple[str, ...] | list[str]) -> list[tuple[str, tuple[int, int, int]]]:
     """(name, RGB) of each task class, for legends."""
-    return [(n, tuple(int(c) for c in class_colors(np.array([k + 1]))[0])) for k, n in enumerate(classes)]
+    rgb = [class_colors(np.array([k + 1]))[0] for k in range(len(classes))]
+    return [(n, (int(c[0]), int(c[1]), int(c[2]))) for n, c in zip(classes, rgb)]
 
 
 __all__ = ["CLASS_PALETTE", "class_legend", "export_voxel_plys", "save_occupancy_png", "save_topdown_png"]
