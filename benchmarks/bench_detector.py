@@ -219,6 +219,7 @@ def bench_detect_speed(arch: str, weights: str | None, images: list[np.ndarray],
     best = {k: max((r for r in rows if r["config"] == k), key=lambda r: r["frames_per_cpu_s"]) for k in outputs}
     return {"arch": arch, "weights": weights or "random", "frames": len(images), "repeats": reps, "rows": rows,
             "agreement_bf16_vs_fp32": round(agree, 4), "max_score_diff": round(diff, 4),
+            "fp32_detections_scoring_0.3": int(sum(int((o.scores >= 0.3).sum()) for o in outputs["fp32"])),
             "agreement_fp32_channels_last_vs_fp32": round(agree_cl, 4), "cpu_native_bf16": native,
             "speedup_fp32_cl_vs_fp32_cpu": round(best["fp32+channels_last"]["frames_per_cpu_s"] / best["fp32"]["frames_per_cpu_s"], 3),
             "best_batch": {k: v["batch"] for k, v in best.items()},
@@ -241,11 +242,11 @@ def speed_main(a: argparse.Namespace) -> None:
         res["load_average_1min"].append(round(os.getloadavg()[0], 1))
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "bench_detector_speed.json").write_text(json.dumps(res, indent=2) + "\n")
+    (out / f"{a.speed_name}.json").write_text(json.dumps(res, indent=2) + "\n")
     lines = ["# Detector speed at 640x480 (CPU)", "",
              f"Command: `python -m benchmarks.bench_detector --speed{' --weights ' + a.weights if a.weights else ''} "
              f"--speed-archs {a.speed_archs} --speed-frames {a.speed_frames} --speed-batches {a.speed_batches} "
-             f"--speed-batches-r50 {a.speed_batches_r50} --reps {a.reps} --threads {a.threads}`", "",
+             f"--speed-batches-r50 {a.speed_batches_r50} --reps {a.reps} --threads {a.threads} --speed-name {a.speed_name}`", "",
              f"Frames: {len(images)} of {source} (640x480). Machine: {res['machine']}; shared with other jobs, 1-min load "
              f"average {', '.join(str(x) for x in res['load_average_1min'])} during the run, so frames per CPU-second "
              "(one torch thread) is the figure to compare; wall-clock frames/s beside it. Every rate is the fastest of "
@@ -259,13 +260,14 @@ def speed_main(a: argparse.Namespace) -> None:
                   f"bf16 + channels_last vs fp32 at each one's best batch: x{d['speedup_bf16_cl_vs_fp32_cpu']} per CPU-second "
                   f"(x{d['speedup_bf16_cl_vs_fp32_wall']} wall; this CPU has native bf16: {d['cpu_native_bf16']}); "
                   f"fp32 + channels_last vs fp32: x{d['speedup_fp32_cl_vs_fp32_cpu']}; best batch {d['best_batch']}; agreement "
-                  f"with fp32: bf16 + channels_last {100 * d['agreement_bf16_vs_fp32']:.1f} % (max score diff {d['max_score_diff']}), "
+                  f"with fp32 (of its {d['fp32_detections_scoring_0.3']} detections scoring >= 0.3): bf16 + channels_last "
+                  f"{100 * d['agreement_bf16_vs_fp32']:.1f} % (max score diff {d['max_score_diff']}), "
                   f"fp32 + channels_last {100 * d['agreement_fp32_channels_last_vs_fp32']:.1f} %.", "",
                   "| config | batch | model input (min, max side) | frames/s | frames/CPU-s | detections |", "|---|---:|---|---:|---:|---:|"]
         for r in d["rows"]:
             lines.append(f"| {r['config']} | {r['batch']} | {r['input_size']} | {r['frames_per_s']} | {r['frames_per_cpu_s']} | {r['detections']} |")
         lines.append("")
-    (out / "bench_detector_speed.md").write_text("\n".join(lines))
+    (out / f"{a.speed_name}.md").write_text("\n".join(lines))
     print("\n".join(lines))
 
 
@@ -277,6 +279,7 @@ def main() -> None:
     ap.add_argument("--speed-frames", type=int, default=4)
     ap.add_argument("--speed-batches", default="1,2,4", help="batch sizes of the compact detector")
     ap.add_argument("--speed-batches-r50", default="1,2", help="batch sizes of ResNet50-FPN")
+    ap.add_argument("--speed-name", default="bench_detector_speed", help="result file stem under --out")
     ap.add_argument("--weights", default=None, help="compact checkpoint (detect accuracy is meaningful only with trained weights)")
     ap.add_argument("--archs", default="compact", help="architectures for the fine-tuning benchmark, comma-separated")
     ap.add_argument("--detect-archs", default="compact", help="architectures for the detect benchmark (only compact uses --weights)")

@@ -299,7 +299,7 @@ def write_md(results: dict, path: Path) -> None:
               "The detections (depth segments of the whole view) cover about 95 % of every frame, a worst case for the "
               "projection, whose cost grows with the pixels covered by instances. The baseline is a per-point Python dict "
               "map plus a KD-tree projection (see the script's docstring).", "",
-              f"Frames projected by the 640x480 label step: {r['640x480']['label_step_projections']:.0f} for "
+              f"Frames projected by the 640x480 label step: {r['640x480']['label_step_projections'] or 'n/a'} for "
               f"{r['640x480']['frames']} frames ({r['640x480']['instances_dropped_by_view_support']}): a frame is projected "
               "again after the view-support pass when a dropped instance touched it (a splat in the image or a membership "
               "pixel), here every frame. Where the time goes and how far from the 50 frames/s target this is: "
