@@ -239,6 +239,7 @@ def markdown(doc: dict) -> str:
                  f"{_p(f['modal_correct_share'])} % | {_p(f['view_detection_rate'])} % | {_p(f['view_accuracy'])} % | "
                  f"{f['map50_robot_mean']} | {f['map50_photos_mean']} | {f['map50_gap']} | "
                  f"{_p(rc['precision'])} / {_p(rc['recall'])} % | {_p(st['precision'])} / {_p(st['recall'])} % |")
+    L += [""] + [f"- {f['style']} rows: `{f['command']}`" for f in doc["families"].values() if f.get("command")]
     L += ["", "Targets (issue 19, view-dependent family): view agreement <= 0.70 with modal class right >= 60 %; mAP@50 on "
           "robot views 20-45 and >= 10 points below photo-like views; reconciliation labels above self-training in both "
           "precision and recall; render >= 40 fps (benchmarks/results/render.md).", "", "## Per scene", "",
@@ -299,7 +300,7 @@ def main() -> None:
         res, per_scene = pooled_agreement(fam, args.seeds, args.work)
         adoc = write_agreement(res, f"premise_{fam}", f"{FAMILIES[fam]['style']} explored frames, {FAMILIES[fam]['name']}")
         doc["families"][fam] = dict(summarise(fam, rows, adoc), agreement_per_scene={str(k): v for k, v in per_scene.items()},
-                                    factors=adoc["factors"])
+                                    factors=adoc["factors"], command=doc["command"])
         if fam == "viewdep" and args.fit_noise:
             doc["noise_fit"] = fit_and_compare(args.val_seeds, args.seeds, args.work, log)
     doc["wall_s"] = round(time.time() - t0, 1)

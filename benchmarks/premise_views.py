@@ -3,10 +3,13 @@
 The object (by default the couch of the unseen ``viewdep-target`` scene 100) is seen from: the front
 and a three-quarter side at a standing person's eye height (the views the detector was trained on),
 then from the robot's camera (0.88 m): the side, behind, too close (truncated) and far away. Each
-panel is titled with the viewpoint and the detector's class and score for the detection that best
-overlaps the object (mask IoU), or "missed".
+panel is titled with the viewpoint and the detector's class and score for the detection (score >= 0.5)
+that best overlaps the object, if its mask IoU is 0.5 or more (the premise measurement's rule), else
+"missed"; that detection is drawn red, the others (score >= 0.5) yellow.
 
-Run: ``.venv/bin/python -m benchmarks.premise_views [--category couch] [--seed 100] [--out docs/img/viewdep_six_views.png]``
+Run: ``.venv/bin/python -m benchmarks.premise_views --seeds 104 [--category couch] [--out docs/img/viewdep_six_views.jpg]``
+(the docs picture: the couch of ``viewdep-target`` scene 104; seeds 100-106 were searched for the object
+with the most of the six views possible).
 """
 
 from __future__ import annotations
@@ -64,7 +67,7 @@ def main() -> None:
                     help="scenes to look in: the object with the most feasible views is shown")
     ap.add_argument("--category", default="couch")
     ap.add_argument("--weights", default="data_samples/detector/compact_viewdep.pt")
-    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "img" / "viewdep_six_views.png")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "img" / "viewdep_six_views.jpg")
     args = ap.parse_args()
     import torch
 
@@ -101,7 +104,9 @@ def main() -> None:
         dets = det([obs.rgb])[0]
         obj = obs.instance == inst.id
         best, iou_best = -1, 0.0
-        for k in range(len(dets.labels)):
+        for k in range(len(dets.labels)):  # the measurement's rule: score >= 0.5, mask IoU >= 0.5
+            if dets.scores[k] < 0.5:
+                continue
             inter = np.logical_and(dets.masks[k], obj).sum()
             iou = inter / max(np.logical_or(dets.masks[k], obj).sum(), 1)
             if iou > iou_best:
@@ -120,7 +125,7 @@ def main() -> None:
         panels.append(_title(img, f"{title} ({fa:.0f} deg, {dist_m:.1f} m): {pred}"))
     row1, row2 = np.concatenate(panels[:3], 1), np.concatenate(panels[3:], 1)
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    cv2.imwrite(str(args.out), cv2.cvtColor(np.concatenate([row1, row2], 0), cv2.COLOR_RGB2BGR))
+    cv2.imwrite(str(args.out), cv2.cvtColor(np.concatenate([row1, row2], 0), cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 90])
     print(args.out, f"{inst.category} {inst.id} of {args.style} seed {seed}")
 
 

@@ -193,7 +193,7 @@ def test_object_backs_differ_from_fronts_and_fronts_point_the_right_way(scene):
         def dominant(keep):
             return int(np.argmax(np.bincount(mats[keep], weights=area[keep])))
 
-        back, front = dominant(along < -0.7), dominant(along > 0.7)
+        back, _front = dominant(along < -0.7), dominant(along > 0.7)
         assert back not in set(mats[along > 0.7].tolist())  # most of the back is a material the front has not
         n_back += 1
         if inst.category == "tv":  # the screen (a "screen" material) is on the front side

@@ -4,7 +4,7 @@
 # (eye height, front or three-quarter side, typical photo distances, unoccluded and untruncated, as
 # internet photos are: `lookaround sim photos`), then scored on unseen viewdep-target scenes both from the
 # robot's viewpoints (`sim testset`) and from photo-like ones (`sim photos`).
-# CPU only, one torch thread; about 45 minutes of training on a busy 2-core machine.
+# CPU only, one torch thread; 58 minutes of training on a busy 2-core machine (load 7-10), about 70 in all.
 # Usage: bash data_samples/detector/make_viewdep_detector.sh [WORK_DIR]   (DATA_ONLY=1: stop after the data)
 set -euo pipefail
 PY=${PY:-.venv/bin/python}

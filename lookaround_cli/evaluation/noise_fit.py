@@ -204,6 +204,7 @@ def fit_factor_noise(views: Any, num_classes: int, bins: dict[str, tuple[float, 
         det_trials.append({"object_sigma_detect": s, "intercept_shift": round(sh, 4), "never_detected_share": round(never, 4)})
         if best_d is None or abs(never - target_never) < best_d[0]:
             best_d = (abs(never - target_never), s, sh)
+    assert best_d is not None  # the grid above has at least one trial
     _, sigma_d, shift_d = best_d
     top = views.probs[keep][det][np.arange(int(det.sum())), pred[det]] if det.any() else np.zeros(0)
 

@@ -2,8 +2,9 @@
 
 Modules (one job each):
 
-* ``styles``: style families (``source``, ``target``, ``plain``): palettes, textures, templates,
-  lighting, camera, sensor noise.
+* ``styles``: style families (``source``, ``target``, ``shifted``, ``mild``, ``plain``, and the
+  view-dependent ``viewdep-source`` / ``viewdep-target``): palettes, textures, templates, lighting,
+  camera, sensor noise, view-dependent appearance.
 * ``mesh``, ``templates``, ``layout``, ``generator``: primitives, furniture part templates, floor
   plans, and :func:`generator.generate_apartment`.
 * ``scene``, ``ply``, ``user_mesh``: the :class:`scene.Scene` and its folder format; user meshes
@@ -12,5 +13,7 @@ Modules (one job each):
 * ``materials``, ``renderer``, ``noise``: textures, the ray-cast RGB-D + labels renderer, sensor noise.
 * ``agent``, ``simulator``, ``env``: the cylinder robot, the simulator, the gymnasium env.
 * ``driver``, ``recorder``: goal-policy driving and recording (ROS 2 MCAP bag or dataset, test sets).
+* ``photo_views``: photo-like views (eye height, front or three-quarter, untruncated, unoccluded), the
+  view-dependent family's detector pretraining data.
 * ``topdown``, ``pictures``: pictures for people.
 """

@@ -66,6 +66,7 @@ class SimEnv(gym.Env):
         return self.sim.intrinsics
 
     def _obs(self, o: Observation) -> dict[str, np.ndarray]:
+        assert o.rgb is not None  # the observation space has colour: the env's simulator shades
         d = {"rgb": o.rgb, "depth": o.depth, "pose": o.T_world_cam.astype(np.float32)}
         if self.ground_truth:
             d["instance"] = o.instance

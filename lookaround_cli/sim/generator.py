@@ -462,7 +462,7 @@ def _place_dining(b: _Builder, room: int) -> None:
     w, d, _ = table.size
     group = []
     ch = _dis(b, "chair")
-    cw, cd = ch.size[0], ch.size[1]
+    cd = ch.size[1]
     n_side = max(1, int(w // 0.6)) if table.name != "round" else 0
     if table.name == "round":
         k = int(b.rng.integers(2, 5))

@@ -196,14 +196,16 @@ def apply_color_noise(rgb: np.ndarray, rng: "np.random.Generator | NoisePool", c
     if cfg.vignette > 0:
         x *= _vignette(h, w, float(cfg.vignette))[:, :, None]
     if cfg.blur_sigma_px > 0:
-        x = cv2.GaussianBlur(x, (0, 0), cfg.blur_sigma_px)
+        x = cv2.GaussianBlur(x, (0, 0), cfg.blur_sigma_px).astype(np.float32, copy=False)
     n = _normal(rng, x.shape)
     x += n * (np.float32(cfg.read_std) + np.float32(cfg.shot_std) * np.sqrt(np.clip(x, 0, 1)))
     out = np.clip(x * 255.0 + 0.5, 0, 255).astype(np.uint8)
     if cfg.jpeg_quality is not None:
         ok, buf = cv2.imencode(".jpg", out[:, :, ::-1], [cv2.IMWRITE_JPEG_QUALITY, int(cfg.jpeg_quality)])
         if ok:
-            out = cv2.imdecode(buf, cv2.IMREAD_COLOR)[:, :, ::-1].copy()
+            dec = cv2.imdecode(buf, cv2.IMREAD_COLOR)
+            assert dec is not None  # the JPEG encoded just above
+            out = dec[:, :, ::-1].copy()
     return out
 
 

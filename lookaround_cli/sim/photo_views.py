@@ -23,6 +23,7 @@ import math
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -159,9 +160,9 @@ class ObjectSilhouette:
         import open3d as o3d
 
         self._o3d, self.scene, self.renderer = o3d, scene, renderer
-        self._cache: dict[int, tuple[object, np.ndarray]] = {}
+        self._cache: dict[int, tuple[Any, np.ndarray]] = {}
 
-    def _object(self, iid: int) -> tuple[object, np.ndarray]:
+    def _object(self, iid: int) -> tuple[Any, np.ndarray]:
         hit = self._cache.get(iid)
         if hit is None:
             tri = self.scene.triangles[self.scene.tri_instance == iid]
@@ -251,6 +252,7 @@ class PhotoViewSampler:
         half_w = 0.5 * float(max(hi[0] - lo[0], hi[1] - lo[1]))
         half = math.atan(intr.width / intr.fx / 2)
         front = sc.instances[iid].front()
+        assert front is not None and sc.nav is not None  # candidates have a known front; generated scenes a floor grid
         for _ in range(cfg.tries):
             f = rng.uniform(*cfg.fill)
             dist = half_w / math.tan(max(f * half, 1e-3)) + half_w * 0.5

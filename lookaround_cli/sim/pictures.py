@@ -51,6 +51,7 @@ def write_frame_pictures(sim: Simulator, states: list, out: Path | str, prefix: 
     for k, st in enumerate(states):
         o = sim.render_at(sim.camera_pose(st), sim.stamp_ns(k), k)
         obs.append(o)
+        assert o.rgb is not None  # pictures come from a shading renderer
         for name, img in (("rgb", o.rgb), ("depth", depth_picture(o.depth)), ("instances", instance_picture(o.instance, o.class_id))):
             p = out / f"{prefix}_{k:02d}_{name}.png"
             cv2.imwrite(str(p), cv2.cvtColor(img, cv2.COLOR_RGB2BGR))

@@ -159,6 +159,7 @@ class _Sink:
         self.file_names: list[str] = []
 
     def write(self, obs: Observation) -> None:
+        assert obs.rgb is not None  # logs record colour: the recorder's simulator shades
         t = obs.stamp_ns
         if self.fmt == "ros2":
             b, sim = self.bag, self.sim

@@ -434,6 +434,7 @@ class Renderer:
         import cv2
 
         vs = self.scene.view
+        assert vs is not None  # only view-dependent styles expose per view
         img = rad.reshape(h, w, 3)
         sub = img[::4, ::4].reshape(-1, 3)
         m = sub.mean(0) / np.float32(4095.0) + np.float32(1e-4)

@@ -62,7 +62,8 @@ class Observation:
     """What the camera delivers at one step, plus ground truth.
 
     Attributes:
-        rgb: (H, W, 3) uint8 colour (with sensor noise when enabled).
+        rgb: (H, W, 3) uint8 colour (with sensor noise when enabled); None when the renderer does not
+            shade (``RenderConfig.shading`` off: depth-only simulation).
         depth: (H, W) float32 depth (m), 0 = invalid (with sensor noise when enabled).
         T_world_cam: (4, 4) optical-frame camera-to-world pose (ground truth).
         T_world_base: (4, 4) ``base_link`` pose (ground truth).
@@ -73,7 +74,7 @@ class Observation:
         class_id: (H, W) uint8 task class ids (0 = background).
     """
 
-    rgb: np.ndarray
+    rgb: np.ndarray | None
     depth: np.ndarray
     T_world_cam: np.ndarray
     T_world_base: np.ndarray
@@ -185,10 +186,13 @@ class Simulator:
                 rgb = cv2.blur(rgb, (k, 1))
         if (noisy_depth or noisy_color) and self.noise_pool is None:
             self.noise_pool = NoisePool(np.random.default_rng([cfg.seed, 4]), 1 << 20)
-        if noisy_color:
-            rgb = apply_color_noise(rgb, self.noise_pool, self.scene.color_noise)
+        pool = self.noise_pool
+        if noisy_color and rgb is not None:
+            assert pool is not None
+            rgb = apply_color_noise(rgb, pool, self.scene.color_noise)
         if noisy_depth:
-            depth = apply_depth_noise(depth, self.noise_pool, self.scene.depth_noise)
+            assert pool is not None
+            depth = apply_depth_noise(depth, pool, self.scene.depth_noise)
         else:
             d = self.scene.depth_noise
             depth = np.where((depth >= d.min_range_m) & (depth <= d.max_range_m), depth, np.float32(0))

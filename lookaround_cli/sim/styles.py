@@ -20,6 +20,7 @@ import dataclasses
 
 import copy
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -66,7 +67,7 @@ class LightingStyle:
     @staticmethod
     def from_dict(d: dict) -> "LightingStyle":
         base = LightingStyle()
-        kw = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items() if hasattr(base, k)}
+        kw: dict[str, Any] = {k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items() if hasattr(base, k)}
         return LightingStyle(**kw)
 
 
@@ -222,7 +223,7 @@ class Style:
             alt = np.asarray(pal[int(rng.integers(len(pal)))], float)
             second = tuple(np.clip(0.5 * alt + 0.5 * rgb * 0.55, 0, 1)) if kind != "tiles" else tuple(np.clip(rgb * 0.6 + 0.25, 0, 1))
         gloss = self.view.gloss.get(role, (0.0, 0.0, 0.0)) if self.view is not None else (0.0, 0.0, 0.0)
-        return Material(tuple(float(c) for c in rgb), kind, float(scale * rng.uniform(0.8, 1.25)), float(strength),
+        return Material((float(rgb[0]), float(rgb[1]), float(rgb[2])), kind, float(scale * rng.uniform(0.8, 1.25)), float(strength),
                         second, int(rng.integers(1 << 20)), *(float(g) for g in gloss))
 
     def pick_template(self, category: str, rng: np.random.Generator, available: list[str]) -> str:

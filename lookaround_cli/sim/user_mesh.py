@@ -256,7 +256,7 @@ def _read_gltf(path: Path) -> _Raw:
         else:
             arr = np.frombuffer(buf, dt, a["count"] * n, off).reshape(a["count"], n)
         if a.get("normalized") and dt.kind in "iu":
-            arr = arr.astype(np.float64) / np.iinfo(dt).max
+            arr = arr.astype(np.float64) / np.iinfo(dt.type).max
         return arr
 
     verts, tris, labels, rgbs, names = [], [], [], [], {}
