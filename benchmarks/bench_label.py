@@ -27,7 +27,8 @@ Baseline, the reference code's approach on the same input: a per-point Python di
 voxel centres queried with every back-projected pixel (nearest voxel within one voxel size
 gives the pixel's instance), then one mask, box and RLE per instance.
 
-Run: ``.venv/bin/python -m benchmarks.bench_label [--frames 60] [--baseline-frames 4]``
+Run: ``.venv/bin/python -m benchmarks.bench_label [--frames 60] [--baseline-frames 4] [--cv-threads 1]``
+(OpenCV runs on ``--cv-threads`` threads; the step is also timed once with OpenCV's default pool.)
 Writes ``benchmarks/results/label.json`` and ``benchmarks/results/label.md``.
 """
 
@@ -41,6 +42,7 @@ import shutil
 import time
 from pathlib import Path
 
+import cv2
 import numpy as np
 from scipy.spatial import cKDTree
 
@@ -120,6 +122,8 @@ class MemorySource:
 
 
 CPU_TIMES: dict[str, float] = {}
+#: OpenCV's own thread count before ``--cv-threads`` changes it.
+CV_DEFAULT_THREADS = cv2.getNumThreads()
 
 
 def best_of(fn, repeats: int, name: str | None = None) -> float:
@@ -193,6 +197,13 @@ def bench_resolution(name: str, frames: list, args) -> dict:
     # the same without the view-support pass (the paper's map: every instance kept)
     t_step_nosup = best_of(lambda: run_label(root, src, out, cfg.updated({"min_view_support": None}), overwrite=True),
                            args.repeats, "step_nosup")
+    # the same step with OpenCV's default thread pool (the rest of the run uses --cv-threads)
+    prev = cv2.getNumThreads()
+    cv2.setNumThreads(CV_DEFAULT_THREADS)
+    try:
+        best_of(lambda: run_label(root, src, out, cfg, overwrite=True), args.repeats, "step_cv_default")
+    finally:
+        cv2.setNumThreads(prev)
     # Baseline on the first frames.
     b = frames[: args.baseline_frames]
     t0, c0 = time.perf_counter(), time.process_time()
@@ -238,7 +249,9 @@ def bench_resolution(name: str, frames: list, args) -> dict:
         "speedup_project": t_bproj / (t_proj / n), "projection_pixel_agreement_with_baseline": float(np.mean(agree)),
         "cpu_time_fps": {"map_update": n / CPU_TIMES["map"], "codetection": n / CPU_TIMES["codet"],
                          "project": n / CPU_TIMES["proj"], "map_plus_project": n / (CPU_TIMES["map"] + CPU_TIMES["proj"]),
-                         "label_step": n / CPU_TIMES["step"], "label_step_with_artefacts": n / CPU_TIMES["step_art"]},
+                         "label_step": n / CPU_TIMES["step"], "label_step_with_artefacts": n / CPU_TIMES["step_art"],
+                         "label_step_without_view_support": n / CPU_TIMES["step_nosup"],
+                         "label_step_opencv_default_threads": n / CPU_TIMES["step_cv_default"]},
         "cpu_time_ratios": {"speedup_project_vs_kdtree": c_bproj / (CPU_TIMES["proj"] / n),
                             "speedup_map_vs_dict": c_bmap / (CPU_TIMES["map"] / n),
                             "speedup_map_plus_project_vs_baseline": (c_bmap + c_bproj) / ((CPU_TIMES["map"] + CPU_TIMES["proj"]) / n),
@@ -257,6 +270,8 @@ def bench_resolution(name: str, frames: list, args) -> dict:
 def write_md(results: dict, path: Path) -> None:
     lines = [f"# Label step benchmark ({results['source']}, {results['frames']} frames, K = {K})", "",
              "Command: `.venv/bin/python -m benchmarks.bench_label`", "",
+             f"OpenCV threads: {results.get('opencv_threads', 'default')} (its default here: "
+             f"{results.get('opencv_default_threads', '?')}; the label step with the default is in the CPU-time table).", "",
              f"Machine: {results['machine']['cpus']} CPUs (shared), Python {results['machine']['python']}, numpy {results['machine']['numpy']}.",
              "", "| | 320x240 | 640x480 | target (640x480) |", "|---|---|---|---|"]
     r = results["resolutions"]
@@ -313,9 +328,13 @@ def main() -> None:
     ap.add_argument("--baseline-frames", type=int, default=4)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--out", type=Path, default=ROOT / "benchmarks" / "results" / "label.json")
+    ap.add_argument("--cv-threads", type=int, default=1,
+                    help="OpenCV threads (default 1: on a shared 2-core machine its pool costs more CPU time than it saves)")
     args = ap.parse_args()
+    cv2.setNumThreads(args.cv_threads)
     source, raw = load_frames(args.frames)
     results = {"source": source, "frames": len(raw), "K": K, "config": LabelConfig().to_dict(),
+               "opencv_threads": args.cv_threads, "opencv_default_threads": CV_DEFAULT_THREADS,
                "machine": {"cpus": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
                            "processor": platform.processor() or platform.machine()}, "resolutions": {}}
     for name in ("320x240", "640x480"):

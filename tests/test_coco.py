@@ -99,3 +99,42 @@ def test_load_coco_errors(tmp_path):
                                "categories": [{"id": 1}]}))
     with pytest.raises(InputError, match="unknown image"):
         coco.load_coco(bad)
+
+
+def test_decode_joined_counts_matches_pycocotools():
+    """The vectorised decoder of many masks (detection cache, rles_to_masks) against pycocotools,
+    on random masks of one size (empty, full, foreground first, long runs with large deltas), and
+    its errors on damaged text."""
+    mask_utils = pytest.importorskip("pycocotools.mask")
+    rng = np.random.default_rng(3)
+    h, w = 37, 53
+    masks = [np.zeros((h, w), bool), np.ones((h, w), bool)]
+    for k in range(30):
+        m = rng.random((h, w)) < rng.uniform(0.01, 0.99)
+        if k % 3 == 0:  # big blobs: long runs, deltas over several 5-bit groups, both signs
+            m = np.zeros((h, w), bool)
+            y, x = rng.integers(0, h - 5), rng.integers(0, w - 5)
+            m[y:y + rng.integers(2, h - y), x:x + rng.integers(2, w - x)] = True
+        masks.append(m)
+    masks.append(np.eye(h, w, dtype=bool))
+    masks[-1][0, 0] = True  # starts with foreground: counts begin with 0
+    strings = [mask_utils.encode(np.asfortranarray(m.astype(np.uint8)))["counts"] for m in masks]
+    joined = np.frombuffer(b"\n".join(strings), np.uint8)
+    out = coco.decode_joined_counts(joined, len(masks), h, w)
+    assert out.dtype == bool and out.shape == (len(masks), h, w) and out.flags["C_CONTIGUOUS"]
+    ref = np.stack([mask_utils.decode({"size": [h, w], "counts": s}).astype(bool) for s in strings])
+    np.testing.assert_array_equal(out, ref)
+    np.testing.assert_array_equal(out, np.stack(masks))
+    rles = [{"size": [h, w], "counts": s.decode("ascii")} for s in strings]
+    np.testing.assert_array_equal(coco.rles_to_masks(rles, h, w), ref)
+    # damaged: wrong count of strings, a bad character, a count cut off, runs not adding up
+    with pytest.raises(InputError, match="counts strings"):
+        coco.decode_joined_counts(joined, len(masks) + 1, h, w)
+    bad = bytearray(b"\n".join(strings))
+    bad[2] = ord(" ")
+    with pytest.raises(InputError):
+        coco.decode_joined_counts(np.frombuffer(bytes(bad), np.uint8), len(masks), h, w)
+    with pytest.raises(InputError, match="cut off"):
+        coco.decode_joined_counts(np.frombuffer(strings[5] + b"o", np.uint8), 1, h, w)
+    with pytest.raises(InputError, match="sum to"):
+        coco.decode_joined_counts(np.frombuffer(strings[5], np.uint8), 1, h, w + 1)

@@ -7,8 +7,9 @@ import pytest
 
 from lookaround_cli.geometry.camera import Intrinsics
 from lookaround_cli.io import coco as coco_io
-from lookaround_cli.labeling.projection import RenderSet, VoxelLookup, _level_of, project_frame, render_instances
-from lookaround_cli.labeling.rle import encode_counts, encode_counts_many, label_image_rles
+from lookaround_cli.labeling.projection import (RenderSet, VoxelLookup, _level_of, occlusion_test, project_frame,
+                                                render_instances, render_zbuffer)
+from lookaround_cli.labeling.rle import encode_counts, encode_counts_many, encode_label_image, label_image_rles
 from lookaround_cli.mapping.instances import extract_instances
 from lookaround_cli.mapping.noise import BoxScene, detections_from_instances, look_at
 from lookaround_cli.mapping.voxel_map import SemanticVoxelMap, pack_keys
@@ -147,6 +148,16 @@ def test_lookup_dense_equals_sparse() -> None:
     assert dense.dense is not None and sparse.dense is None
     q = rng.integers(-35, 35, size=(5000, 3))
     assert np.array_equal(dense.query(q), sparse.query(q))
+    # image queries: int32 and uint8 (instance + 1) answers agree, dense and sparse
+    intr = Intrinsics(40.0, 40.0, 31.5, 23.5, 64, 48)
+    T = look_at([2.5, 0.3, 0.4], [0.0, 0.0, 0.0])
+    depth = rng.uniform(1.0, 4.0, (48, 64)).astype(np.float32)
+    mask = rng.random((48, 64)) < 0.9
+    ref = dense.query_image(depth, 0, 0, intr, T, 0.05, mask)
+    assert (ref >= 0).sum() > 20
+    for lk in (dense, sparse):
+        assert np.array_equal(lk.query_image(depth, 0, 0, intr, T, 0.05, mask), ref)
+        assert np.array_equal(lk.query_image_u8(depth, 0, 0, intr, T, 0.05, mask).astype(np.int32) - 1, ref)
     exact = VoxelLookup(keys, inst, dilation=0)
     got = exact.query(ijk)
     order = np.argsort(pack_keys(ijk))
@@ -264,6 +275,21 @@ def test_real_recording_projection_is_consistent_with_back_projection(shared_dat
             covered.append((fp.labels[inner] >= 0).mean())
     assert len(covered) > 20
     assert np.median(covered) > 0.9 and np.mean(covered) > 0.8, (np.median(covered), np.mean(covered))
+    # project_frame's uint8 fast path gives exactly the labels, ids, boxes, areas and RLEs of the
+    # int32 reference (occlusion_test, min-area filter, RLEs of the int32 label image)
+    for depth, T, _ in frames:
+        holed = depth.copy()
+        holed[::7, ::5] = 0  # missing depth, for invalid_depth "keep"
+        for d, invalid in ((depth, "drop"), (holed, "keep")):
+            fp = project_frame(rs, d, intr, T, min_area=25, invalid_depth=invalid)
+            zb = render_zbuffer(rs, intr, T)
+            lab = occlusion_test(zb, d, intr, T, rs.lookup, rs.voxel_size, 0.10, 0.02, invalid)
+            counts = np.bincount(lab.reshape(-1) + 1, minlength=rs.num_instances + 1)[1:]
+            ids = np.flatnonzero(counts >= 25)
+            lab[~np.isin(lab, ids)] = -1
+            rles, boxes, areas = encode_label_image(lab, ids)
+            assert np.array_equal(fp.labels, lab) and np.array_equal(fp.ids, ids) and len(ids) > 0
+            assert fp.rles == rles and np.array_equal(fp.boxes, boxes) and np.array_equal(fp.areas, areas)
 
 
 def test_invalid_depth_drop_or_keep() -> None:

@@ -1,4 +1,4 @@
-"""The detection cache: a detector's outputs over a dataset, stored beside it.
+r"""The detection cache: a detector's outputs over a dataset, stored beside it.
 
 Layout (``DATASET/detections/NAME/``)::
 
@@ -12,7 +12,7 @@ Layout (``DATASET/detections/NAME/``)::
         labels      (M,) int64        task labels 1..K
         class_probs (M, K+1) float32  background first, rows sum to 1
         features    (M, D) float16    box-head feature vectors
-        rle         (B,) uint8        the masks' COCO compressed-RLE strings joined by "\\n" (ASCII)
+        rle         (B,) uint8        the masks' COCO compressed-RLE strings joined by "\n" (ASCII)
         size        (2,) int64        H, W of the masks
 
 The cache key is a hash of the checkpoint's SHA-256, the model config, the class map and the
@@ -97,12 +97,15 @@ def _decode_chunk(path: Path) -> list[FrameDetections]:
     with np.load(path, allow_pickle=False) as z:
         a = {k: z[k] for k in z.files}
     h, w = (int(x) for x in a["size"])
-    counts = a["rle"].tobytes().decode("ascii").split("\n") if a["rle"].size else []
     off = a["offsets"]
     n_total = int(off[-1])
-    if len(counts) != n_total:
-        raise InputError(f"{path}: {len(counts)} masks for {n_total} detections: damaged chunk; rerun detect with --overwrite")
-    masks_all = coco_io.rles_to_masks([{"size": [h, w], "counts": c} for c in counts], h, w)
+    n_counts = int(np.count_nonzero(a["rle"] == 10)) + 1 if a["rle"].size else 0
+    if n_counts != n_total:
+        raise InputError(f"{path}: {n_counts} masks for {n_total} detections: damaged chunk; rerun detect with --overwrite")
+    try:
+        masks_all = coco_io.decode_joined_counts(a["rle"], n_total, h, w)
+    except InputError as err:
+        raise InputError(f"{path}: {err}: damaged chunk; rerun detect with --overwrite") from None
     feats = a["features"].astype(np.float32)
     out = []
     for j in range(len(a["frame_index"])):

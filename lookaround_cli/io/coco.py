@@ -281,13 +281,96 @@ def renumber_annotations(annotations: Iterable[dict], start: int = 1) -> list[di
 
 # ----------------------------------------------------------------------------- batch decoding (detector)
 def rles_to_masks(rles: Sequence[dict], height: int, width: int) -> np.ndarray:
-    """Decode N RLEs of one (H, W) image into an (N, H, W) bool array (C decoder when available)."""
+    """Decode N RLEs of one (H, W) image into an (N, H, W) bool array.
+
+    Compressed counts of that size go through :func:`decode_joined_counts` (all masks in one
+    vectorised pass), others through the C decoder when available.
+    """
     if not rles:
         return np.zeros((0, int(height), int(width)), bool)
+    size = [int(height), int(width)]
+    if all(isinstance(r.get("counts"), (str, bytes)) and [int(v) for v in r.get("size", ())] == size for r in rles):
+        joined = b"\n".join(c.encode("ascii") if isinstance(c, str) else c for c in (r["counts"] for r in rles))
+        return decode_joined_counts(np.frombuffer(joined, np.uint8), len(rles), int(height), int(width))
     if _fce_mask is not None and all(not isinstance(r.get("counts"), list) for r in rles):
         arr = _fce_mask.decode([{"size": [int(r["size"][0]), int(r["size"][1])], "counts": r["counts"]} for r in rles])
         return np.ascontiguousarray(np.moveaxis(np.asarray(arr, bool), 2, 0))
     return np.stack([rle_to_mask(r) for r in rles])
+
+
+def decode_joined_counts(text: np.ndarray, n: int, height: int, width: int) -> np.ndarray:
+    r"""Decode N compressed RLE counts strings of one (H, W) image, joined by ``"\n"``, in one pass.
+
+    The inverse of pycocotools' ``rleToString`` vectorised over every character of every mask
+    (5-bit groups with a continuation bit, counts delta-coded against the count two back from the
+    fourth on), then one ``np.repeat`` of the runs and a per-mask OpenCV transpose from COCO's
+    column-major order: several times faster than decoding mask by mask and copying.
+
+    Args:
+        text: (B,) uint8 ASCII of the strings joined by newlines (the detection cache's ``rle`` array).
+        n: number of strings.
+        height, width: the image size (px).
+
+    Returns:
+        (N, H, W) bool masks (C-contiguous).
+
+    Raises:
+        InputError: malformed text (a bad character, a truncated count, negative runs, runs that do
+            not add up to H * W, or not N strings).
+    """
+    import cv2
+
+    H, W = int(height), int(width)
+    if n == 0:
+        return np.zeros((0, H, W), bool)
+    b = np.asarray(text, np.uint8).reshape(-1)
+    sep = b == 10
+    if int(sep.sum()) != n - 1:
+        raise InputError(f"malformed RLE text: {int(sep.sum()) + 1} counts strings, expected {n}")
+    string_of = np.cumsum(sep) - sep  # string index of each character
+    ch = b[~sep].astype(np.int64) - 48
+    m = string_of[~sep]
+    if ch.size == 0 or ((ch < 0) | (ch > 63)).any():
+        raise InputError("malformed RLE counts: empty, or a character outside '0'..'o'")
+    end = (ch & 0x20) == 0  # last character of a count
+    if not end[-1] or np.any(np.diff(m)[~end[:-1]] != 0):
+        raise InputError("malformed RLE counts: a count is cut off at the end of a string")
+    group = np.cumsum(end) - end
+    n_counts = int(end.sum())
+    first_char = np.flatnonzero(np.r_[True, end[:-1]])
+    k = np.arange(ch.size) - first_char[group]  # position of the character in its count
+    x = np.zeros(n_counts, np.int64)
+    np.add.at(x, group, (ch & 0x1F) << (5 * k))
+    nk = k[end] + 1
+    neg = (ch[end] & 0x10) != 0  # sign bit of the last group: sign-extend
+    x[neg] |= -(np.int64(1) << (5 * nk[neg]))
+    gm = m[end]  # string (mask) of each count
+    starts = np.flatnonzero(np.r_[True, gm[1:] != gm[:-1]])
+    if starts.size != n:
+        raise InputError("malformed RLE counts: an empty counts string")
+    pos = np.arange(n_counts) - np.repeat(starts, np.diff(np.r_[starts, n_counts]))
+    # c[i] = x[i] + c[i - 2] from the fourth count on: a running sum along each parity chain
+    # (counts 1, 3, 5, ... and 2, 4, 6, ...), restarted in every mask
+    c = x.copy()
+    for parity in (0, 1):
+        idx = np.flatnonzero((pos % 2 == parity) & (pos >= 1))
+        if idx.size == 0:
+            continue
+        v = x[idx]
+        cs = np.cumsum(v)
+        g = gm[idx]
+        f = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
+        c[idx] = cs - np.repeat(cs[f] - v[f], np.diff(np.r_[f, idx.size]))
+    total = np.bincount(gm, weights=c, minlength=n)
+    if (c < 0).any() or not np.all(total == H * W):
+        bad = int(np.flatnonzero(total != H * W)[0]) if not np.all(total == H * W) else int(gm[np.flatnonzero(c < 0)[0]])
+        raise InputError(f"malformed RLE counts (mask {bad}): run lengths sum to {int(total[bad])}, expected {H}*{W}={H * W}")
+    flat = np.repeat((pos % 2).astype(np.uint8), c)  # (N * W * H,): each mask column-major
+    cols = flat.reshape(n, W, H)
+    out = np.empty((n, H, W), np.uint8)
+    for j in range(n):
+        cv2.transpose(cols[j], dst=out[j])
+    return out.view(bool)
 
 
 def segmentation_to_mask(seg: Any, height: int, width: int) -> np.ndarray:

@@ -104,6 +104,7 @@ class VoxelLookup:
         self.inst = all_inst[first]
         self.dense: np.ndarray | None = None
         self._flat = np.full(1, -1, np.int32)
+        self._flat8: np.ndarray | None = None
         self.lo = np.zeros(3, np.int64)
         if uk.size:
             u_ijk = unpack_keys(uk)
@@ -117,6 +118,9 @@ class VoxelLookup:
                 self.dense = grid
                 # Flat table with one extra -1 entry that out-of-grid queries point at.
                 self._flat = np.concatenate([grid.reshape(-1), np.array([-1], dtype)])
+                if self.inst.max() < 254:
+                    # the same table as uint8 ``instance + 1`` (0 none), for the label step's uint8 path
+                    self._flat8 = (self._flat + 1).astype(np.uint8)
 
     def query_image(self, depth: np.ndarray, x0: int, y0: int, intr: Intrinsics, T_world_cam: np.ndarray,
                     voxel_size: float, mask: np.ndarray | None = None) -> np.ndarray:
@@ -140,6 +144,26 @@ class VoxelLookup:
             pix = (v + y0) * intr.width + (u + x0)
             out[v, u] = self.query_pixels(pix, depth[v, u], intr, T_world_cam, voxel_size)
             return out
+        lin = self._dense_index(depth, x0, y0, intr, T_world_cam, voxel_size, ok)
+        return np.take(self._flat, lin).astype(np.int32, copy=False)
+
+    def query_image_u8(self, depth: np.ndarray, x0: int, y0: int, intr: Intrinsics, T_world_cam: np.ndarray,
+                       voxel_size: float, mask: np.ndarray) -> np.ndarray:
+        """:meth:`query_image` as uint8 ``instance + 1`` (0 for none), for fewer than 254 instances.
+
+        Returns:
+            (h, w) uint8, the same answers as :meth:`query_image` plus one.
+        """
+        if self._flat8 is None:
+            return (self.query_image(depth, x0, y0, intr, T_world_cam, voxel_size, mask) + 1).astype(np.uint8)
+        lin = self._dense_index(depth, x0, y0, intr, T_world_cam, voxel_size, mask.copy())
+        return np.take(self._flat8, lin)
+
+    def _dense_index(self, depth: np.ndarray, x0: int, y0: int, intr: Intrinsics, T_world_cam: np.ndarray,
+                     voxel_size: float, ok: np.ndarray) -> np.ndarray:
+        """(h, w) int32 index into the flat dense table of each pixel's voxel (the extra -1 entry
+        where outside the grid or ``ok`` is False; ``ok`` is overwritten)."""
+        assert self.dense is not None
         h, w = depth.shape
         T = np.asarray(T_world_cam, np.float64)
         R = T[:3, :3] / voxel_size
@@ -149,6 +173,7 @@ class VoxelLookup:
         dims = self.dense.shape
         lin = np.zeros((h, w), np.int32)
         c = np.empty((h, w), np.float32)
+        ci = np.empty((h, w), np.int32)
         tmp = np.empty((h, w), bool)
         for a in range(3):
             np.add((R[a, 0] * rx).astype(np.float32)[None, :], (R[a, 1] * ry + R[a, 2]).astype(np.float32)[:, None], out=c)
@@ -159,9 +184,11 @@ class VoxelLookup:
             np.less(c, dims[a], out=tmp)
             ok &= tmp
             lin *= np.int32(dims[a])
-            lin += c.astype(np.int32)  # truncation == floor where ok
-        lin[~ok] = self._flat.size - 1
-        return self._flat[lin].astype(np.int32, copy=False)
+            np.copyto(ci, c, casting="unsafe")  # truncation == floor where ok
+            lin += ci
+        np.logical_not(ok, out=ok)
+        np.copyto(lin, np.int32(self._flat.size - 1), where=ok)
+        return lin
 
     def query_pixels(self, pixel_index: np.ndarray, depth: np.ndarray, intr: Intrinsics, T_world_cam: np.ndarray,
                      voxel_size: float) -> np.ndarray:
@@ -589,7 +616,8 @@ class FrameProjection:
     """The instances visible in one frame.
 
     Attributes:
-        labels: (H, W) int32 instance (map row) at each pixel, -1 none; only kept instances.
+        labels: (H, W) int32 instance (map row) at each pixel, -1 none; only kept instances. None
+            in a projection kept for reuse without its label image (only the rerun recording reads it).
         ids: (N,) int64 kept instances, ascending.
         areas: (N,) int64 their pixel counts.
         boxes: (N, 4) float64 tight boxes ``x, y, w, h`` (px, COCO xywh; x + w exclusive).
@@ -599,7 +627,7 @@ class FrameProjection:
             unknown. A projection stays valid after dropping instances none of which it touched.
     """
 
-    labels: np.ndarray
+    labels: np.ndarray | None
     ids: np.ndarray
     areas: np.ndarray
     boxes: np.ndarray
@@ -630,6 +658,9 @@ def project_frame(rs: RenderSet, depth: np.ndarray, intr: Intrinsics, T_world_ca
     if depth.shape != (intr.height, intr.width):
         raise ValueError(f"depth shape {depth.shape} does not match the intrinsics {intr.width}x{intr.height}")
     zb = render_zbuffer(rs, intr, T_world_cam, splat_scale, near)
+    if zb.window is not None and rs.num_instances < 254:
+        return _project_u8(rs, zb, depth, intr, T_world_cam, min_area, depth_tolerance, depth_tolerance_rel,
+                           invalid_depth)
     lab = occlusion_test(zb, depth, intr, T_world_cam, rs.lookup, rs.voxel_size, depth_tolerance,
                          depth_tolerance_rel, invalid_depth)
     counts = np.bincount(lab.reshape(-1) + 1, minlength=rs.num_instances + 1)[1:]
@@ -649,3 +680,66 @@ def project_frame(rs: RenderSet, depth: np.ndarray, intr: Intrinsics, T_world_ca
 
 def _empty(lab: np.ndarray, touched: np.ndarray | None = None) -> FrameProjection:
     return FrameProjection(lab, np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros((0, 4)), [], touched)
+
+
+def _occlusion_u8(zb: ZBuffer, depth: np.ndarray, intr: Intrinsics, T_world_cam: np.ndarray, lookup: VoxelLookup | None,
+                  voxel_size: float, tolerance: float, tolerance_rel: float, invalid_depth: str) -> np.ndarray:
+    """:func:`occlusion_test` in the z-buffer's window as uint8 ``label + 1`` (fewer than 254 instances).
+
+    The same float32 arithmetic as :func:`occlusion_test` (so the same labels), with one byte per
+    pixel instead of four and the tolerance computed from the depth image instead of a second table
+    look-up.
+
+    Returns:
+        (h, w) uint8 ``label + 1`` (0 where no instance is visible) over ``zb.window``.
+    """
+    assert zb.window is not None
+    x0, y0, x1, y1 = zb.window
+    win = (slice(y0, y1 + 1), slice(x0, x1 + 1))
+    inst_of, z_of = decode_keys(zb.keys)
+    r = zb.ranks[win]
+    r = r if r.dtype == np.uint16 else r.astype(np.int64)
+    inst = np.take((inst_of + 1).astype(np.uint8), r)
+    dd = np.asarray(depth, np.float32)[win]
+    valid = dd > 0  # False for NaN too
+    z = np.take(z_of, r)
+    diff = np.subtract(dd, z)
+    np.abs(diff, out=diff)
+    z *= np.float32(tolerance_rel)  # the tolerance, float32 tolerance + tolerance_rel * z as in occlusion_test
+    z += np.float32(tolerance)
+    agree = np.less_equal(diff, z)
+    agree &= valid
+    if invalid_depth == "keep":
+        agree |= (inst > 0) & ~valid
+    res = inst * agree
+    if lookup is not None and lookup.keys.size:
+        member = lookup.query_image_u8(dd, x0, y0, intr, T_world_cam, voxel_size, valid & (inst > 0))
+        np.copyto(res, member, where=member > 0)
+    return res
+
+
+def _project_u8(rs: RenderSet, zb: ZBuffer, depth: np.ndarray, intr: Intrinsics, T_world_cam: np.ndarray,
+                min_area: float, tolerance: float, tolerance_rel: float, invalid_depth: str) -> FrameProjection:
+    """The rest of :func:`project_frame` on uint8 labels (fewer than 254 instances, something in view):
+    histogram, min-area filter and label image by OpenCV look-ups, RLEs from the uint8 image."""
+    assert zb.window is not None
+    x0, y0, x1, y1 = zb.window
+    res = _occlusion_u8(zb, depth, intr, T_world_cam, rs.lookup, rs.voxel_size, tolerance, tolerance_rel,
+                        invalid_depth)
+    U = rs.num_instances
+    counts = cv2.calcHist([res], [0], None, [256], [0, 256]).reshape(-1)[1:U + 1].astype(np.int64)
+    touched = np.union1d(zb.instances, np.flatnonzero(counts)).astype(np.int64)
+    ids = np.flatnonzero(counts >= max(min_area, 1)).astype(np.int64)
+    lab = np.full((intr.height, intr.width), -1, np.int32)
+    if ids.size == 0:
+        return _empty(lab, touched)
+    lut8 = np.zeros(256, np.uint8)
+    lut8[ids + 1] = ids + 1
+    lut32 = np.full(256, -1, np.int32)
+    lut32[ids + 1] = ids
+    win = (slice(y0, y1 + 1), slice(x0, x1 + 1))
+    lab[win] = cv2.LUT(res, lut32)
+    full = np.zeros((intr.height, intr.width), np.uint8)
+    full[win] = cv2.LUT(res, lut8)
+    rles, boxes, areas = encode_label_image(full, ids + 1)
+    return FrameProjection(lab, ids, areas, boxes, rles, touched)
