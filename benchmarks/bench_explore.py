@@ -17,7 +17,13 @@ workloads: ``random`` (random start poses and goals: few exact revisits, the cac
 and ``repeat`` (every episode starts at the same pose with the same goal sequence, as when several
 runs explore the same place: from the second episode on, every view is a revisit).
 
-Run: ``.venv/bin/python -m benchmarks.bench_explore [--episodes 3] [--compact-episodes 2]``
+Two more measurements (issue 20), with the stand-in detector and the cache on, the training
+setting: ``train``: PPO training (``lookaround_cli.policy.training.train``, the default network and
+PPO settings, ``--train-steps`` environment steps, updates included); ``eval``: whole evaluation
+episodes (``runner.run_episode``) per goal policy (random goals, frontier, greedy-disagreement,
+untrained, the bundled Look Around), so the pickers' own cost shows.
+
+Run: ``.venv/bin/python -m benchmarks.bench_explore [--episodes 3] [--compact-episodes 2] [--modes env,train,eval]``
 Writes ``benchmarks/results/explore.json`` and ``benchmarks/results/explore.md``.
 """
 
@@ -93,6 +99,46 @@ def run_variant(scene: str, detector: str, cache: bool, episodes: int, seed: int
             "time_split_s": {k: round(v, 2) for k, v in t.items() if k.endswith("_s")}}
 
 
+def run_train(scene: str, steps: int, seed: int) -> dict:
+    """PPO training throughput: environment steps/s including the PPO updates (a throwaway run folder)."""
+    import tempfile
+
+    from lookaround_cli.policy.config import TrainConfig
+    from lookaround_cli.policy.training import train
+
+    with tempfile.TemporaryDirectory() as tmp:
+        cfg = TrainConfig(steps=steps, seed=seed, checkpoint_every=10**9, sensor=SensorConfig(seed=seed))
+        t0 = time.perf_counter()
+        r = train(parse_scenes([scene]), f"{tmp}/run", cfg, scene_cache_dir=str(ROOT / "benchmarks" / "_work" / "explore" / "scenes"))
+        wall = time.perf_counter() - t0
+    return {"mode": "train", "policy": "PPO (GoalMapPolicy)", "steps": r.steps, "episodes": r.episodes, "wall_s": round(wall, 2),
+            "steps_per_s": round(r.steps / wall, 2)}
+
+
+def run_eval(scene: str, policy: str, episodes: int, seed: int) -> dict:
+    """Evaluation throughput of one goal policy: whole episodes, the picker's decisions included."""
+    from lookaround_cli.policy.config import RewardConfig
+    from lookaround_cli.policy.env import make_sim_explorer
+    from lookaround_cli.policy.goals import make_goal_source
+    from lookaround_cli.policy.detectors import ViewCache
+    from lookaround_cli.policy.runner import run_episode
+
+    (ref,) = parse_scenes([scene])
+    cfg = ExplorerConfig()
+    ex = make_sim_explorer(ref.load(ROOT / "benchmarks" / "_work" / "explore" / "scenes"), ref.key, cfg,
+                           SensorConfig(seed=seed), ViewCache(cfg.detector.cache_max_views))
+    src = make_goal_source(policy, deterministic=False)
+    steps, goals = 0, 0
+    t0 = time.perf_counter()
+    for e in range(episodes):
+        d = run_episode(ex, src, np.random.default_rng(seed + e), RewardConfig(), seed=seed + e)
+        steps += ex.steps
+        goals += len(d)
+    wall = time.perf_counter() - t0
+    return {"mode": "eval", "policy": policy, "steps": steps, "episodes": episodes, "goals": goals, "wall_s": round(wall, 2),
+            "steps_per_s": round(steps / wall, 2)}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scene", default="source:3")
@@ -101,10 +147,22 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--skip-compact", action="store_true")
     ap.add_argument("--workloads", default="random,repeat", help="comma-separated: random, repeat")
+    ap.add_argument("--modes", default="env,train,eval", help="comma-separated: env (the variants above), train, eval")
+    ap.add_argument("--train-steps", type=int, default=1500, help="environment steps of the training measurement")
+    ap.add_argument("--eval-episodes", type=int, default=2, help="episodes per policy of the evaluation measurement")
     args = ap.parse_args()
     torch.set_num_threads(1)
+    modes = args.modes.split(",")
     rows = []
-    for workload in args.workloads.split(","):
+    policy_rows = []
+    if "train" in modes:
+        policy_rows.append(run_train(args.scene, args.train_steps, args.seed))
+        print(json.dumps(policy_rows[-1]), flush=True)
+    if "eval" in modes:
+        for pol in ("random-goals", "frontier", "greedy-disagreement", "untrained", "lookaround"):
+            policy_rows.append(run_eval(args.scene, pol, args.eval_episodes, args.seed))
+            print(json.dumps(policy_rows[-1]), flush=True)
+    for workload in (args.workloads.split(",") if "env" in modes else []):
         for det, n in (("gt-noisy", args.episodes), ("compact", args.compact_episodes)):
             if det == "compact" and args.skip_compact:
                 continue
@@ -112,10 +170,18 @@ def main() -> None:
                 r = run_variant(args.scene, det, cache, n, args.seed, workload)
                 print(json.dumps(r), flush=True)
                 rows.append(r)
+    prev = ROOT / "benchmarks" / "results" / "explore.json"
+    if "env" not in modes and prev.is_file():  # keep the variants measured before, and their command
+        old = json.loads(prev.read_text())
+        rows = old.get("results", [])
+        env_command = old.get("env_command", old.get("command"))
+    else:
+        env_command = "python -m benchmarks.bench_explore " + " ".join(sys.argv[1:])
     out = {"benchmark": "explore env steps/s", "scene": args.scene, "sensor": "128x96", "replan_every": 3,
            "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(), "torch_threads": 1,
                        "note": "2 cores shared with other jobs: absolute numbers are noisy, ratios less so"},
-           "command": "python -m benchmarks.bench_explore " + " ".join(sys.argv[1:]), "results": rows}
+           "command": "python -m benchmarks.bench_explore " + " ".join(sys.argv[1:]), "env_command": env_command, "results": rows,
+           "training_and_evaluation": policy_rows}
     res = ROOT / "benchmarks" / "results"
     res.mkdir(parents=True, exist_ok=True)
     (res / "explore.json").write_text(json.dumps(out, indent=2) + "\n")
@@ -128,6 +194,10 @@ def main() -> None:
         lines.append(f"| {r['workload']} | {r['detector']} ({r['weights']}) | {'on' if r['cache'] else 'off'} | {r['episodes']} | {r['steps_per_s']:.1f} | "
                      f"{r['goals_per_s']:.2f} | {r['detector_runs']} / {r['steps'] + r['episodes']} | {r['cache_hit_rate']:.2f} | "
                      f"{ts['sensor_s']:.1f} | {ts['detect_s']:.1f} | {ts['maps_s']:.1f} | {ts['plan_s']:.1f} |")
+    if policy_rows:
+        lines += ["", "## Training and evaluation (stand-in detector, cache on, 128x96)", "",
+                  "| mode | policy | episodes | steps | steps/s |", "|---|---|---:|---:|---:|"]
+        lines += [f"| {r['mode']} | {r['policy']} | {r['episodes']} | {r['steps']} | {r['steps_per_s']:.1f} |" for r in policy_rows]
     (res / "explore.md").write_text("\n".join(lines) + "\n")
 
 

@@ -38,13 +38,18 @@ def resolve_path(path: str) -> str:
     return str(alt) if alt is not None else path  # generator specs (shifted:300) never exist as files
 
 
+#: Non-learned policies: a row of one of them counts as a baseline (``best-baseline``) when a row is
+#: given by its policy name alone. ``untrained`` is a control of the learned row, not a baseline.
+BASELINE_POLICIES: tuple[str, ...] = ("random-goals", "frontier", "greedy-disagreement")
+
 @dataclass(frozen=True)
 class RowSpec:
     """One exploration policy (a row).
 
     Attributes:
         name: row label in the table.
-        policy: ``random-goals``, ``frontier``, ``lookaround`` (the bundled policy) or a policy file/folder.
+        policy: ``random-goals``, ``frontier``, ``greedy-disagreement``, ``untrained[:SEED]`` (the
+            network with random weights), ``lookaround`` (the bundled policy) or a policy file/folder.
         stochastic: sample a learned policy's goals (else its mean goal).
         baseline: counts as a baseline for ``best-baseline`` (the non-learned rows).
     """
@@ -190,7 +195,8 @@ def _rows_from(values: Any) -> tuple[RowSpec, ...]:
     out = []
     for v in values:
         if isinstance(v, str):
-            v = {"name": v, "policy": v, "baseline": v in ("random-goals", "frontier")}
+            # the untrained control samples its goals as the Look Around row does
+            v = {"name": v, "policy": v, "baseline": v in BASELINE_POLICIES, "stochastic": v.split(":")[0] == "untrained"}
         if not isinstance(v, dict) or "name" not in v or "policy" not in v:
             raise InputError(f"table1 rows: each row needs a name and a policy, got {v!r}")
         out.append(apply_to_dataclass(RowSpec(str(v["name"]), str(v["policy"])), {k: x for k, x in v.items()}, "table1 row"))

@@ -5,8 +5,9 @@ from __future__ import annotations
 import json
 import shlex
 import sys
+from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 import typer
 from rich.table import Table
@@ -15,11 +16,15 @@ from lookaround_cli.cli.app import app, on_interrupt
 from lookaround_cli.cli.progress import console, progress_bar
 from lookaround_cli.errors import InputError
 
+if TYPE_CHECKING:
+    from lookaround_cli.policy.goals import GoalSource
+
 explore_app = typer.Typer(help="Look Around: train, run, evaluate and replay exploration goal policies.", no_args_is_help=True)
 app.add_typer(explore_app, name="explore")
 
 _DET_HELP = "Detections while exploring: gt-noisy (simulator masks with view-dependent class noise) or a detector checkpoint."
-_POLICY_HELP = "Goal policy: a policy .pt, a training folder, 'lookaround' (the bundled one), random-goals or frontier."
+_POLICY_HELP = ("Goal policy: a policy .pt, a training folder, 'lookaround' (the bundled one), random-goals, frontier, "
+                "greedy-disagreement or untrained[:SEED] (the network with random weights).")
 
 
 def _command() -> str:
@@ -47,7 +52,12 @@ def _not_input(out: Path, *inputs) -> None:
     check_not_input(out, [Path(p) for p in inputs if p is not None])
 
 
-def _prepare_report(out: Path, kind: str, inputs: list, inside_ok: tuple = ()) -> None:
+def _returning(src: "GoalSource") -> "Callable[[], GoalSource]":
+    """A factory that hands out ``src`` (bound now, not when the loop that builds factories ends)."""
+    return lambda: src
+
+
+def _prepare_report(out: Path, kind: str, inputs: list, inside_ok: Sequence[Path] = ()) -> None:
     """An --out folder a rerun regenerates: new, empty or one of ``kind``; never an input."""
     from lookaround_cli.io.output_dir import prepare_output_dir
 
@@ -154,12 +164,12 @@ def run_cmd(
     refs = parse_scenes([scene])
     if len(refs) != 1:
         raise InputError(f"--scene {scene}: names {len(refs)} scenes; give one")
-    st = None
+    st: tuple[float, float, float] | None = None
     if start:
         try:
-            st = tuple(float(v) for v in start.split(","))
-            assert len(st) == 3
-        except (ValueError, AssertionError):
+            x, y, yaw = (float(v) for v in start.split(","))
+            st = (x, y, yaw)
+        except ValueError:  # not numbers, or not three of them
             raise InputError(f"--start {start!r}: expected 'x,y,yaw'") from None
     ex = _explorer_config(goal_interval, steps, "disagreement", detector, True, replan_every, config)
     sc = refs[0].load(scene_cache)
@@ -211,10 +221,10 @@ def eval_cmd(
     refs = parse_scenes(scenes)
     ex = _explorer_config(goal_interval, steps, "disagreement", detector, True, replan_every, config)
     sensor = SensorConfig(width=width, height=height, seed=seed)
-    factories = {}
+    factories: dict[str, Callable[[], GoalSource]] = {}
     for p in policy:
         src = make_goal_source(p, 0.18, 30.0, ex.occupancy.cell_m, not stochastic)
-        factories[p] = lambda s=src: s
+        factories[p] = _returning(src)
     with progress_bar("eval", unit="episodes") as update:
         res = evaluate(factories, refs, episodes, ex, sensor, str(scene_cache) if scene_cache else None, seed, update)
     doc = write_evaluation(res, out, {"command": _command(), "scenes": [r.key for r in refs], "episodes_per_scene": episodes,

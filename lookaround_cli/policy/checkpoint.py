@@ -120,7 +120,7 @@ def resolve_policy_path(spec: str | Path) -> Path:
         if c.is_file():
             return c
     raise InputError(f"--policy {spec}: no policy file there (expected a policy .pt, a training folder with policy.pt, "
-                     f"random-goals or frontier)")
+                     f"random-goals, frontier, greedy-disagreement or untrained)")
 
 
 def load_policy(spec: str | Path) -> LoadedPolicy:

@@ -13,8 +13,8 @@ from lookaround_cli.errors import InputError
 from lookaround_cli.mapping.config import MapConfig
 from lookaround_cli.mapping.occupancy import OccupancyConfig
 
-RewardKind = Literal["disagreement", "coverage", "seal", "curiosity"]
-REWARD_KINDS: tuple[str, ...] = ("disagreement", "coverage", "seal", "curiosity")
+RewardKind = Literal["disagreement", "view-change", "coverage", "seal", "curiosity"]
+REWARD_KINDS: tuple[str, ...] = ("disagreement", "view-change", "coverage", "seal", "curiosity")
 
 
 @dataclass(frozen=True)
@@ -64,17 +64,37 @@ class RewardConfig:
     object classes with probability >= ``curiosity_min_prob`` (Semantic Curiosity's inconsistent
     labels, voxel-level).
 
+    ``view-change`` (issue 20, our choice) is not a potential: it rewards disagreement *between
+    views* of the same object. Each macro-step, every map instance that was seen before and is now
+    seen from a bearing sector it had not been seen from (:mod:`.views`) adds the increase of its
+    entropy (nats) over the macro-step, ``max(H_after - H_before, 0)`` (``view_signed``: the signed
+    change). A first sighting adds nothing, however uncertain its one detection is, so the robot
+    is paid for views that contradict earlier ones, not for weak single detections. With the
+    online map's ``map_score_threshold`` at the labeller's 0.5 only confident detections make
+    instances at all.
+
     Attributes:
         kind: which potential.
         scale: multiplier (default per kind from :data:`DEFAULT_REWARD_SCALES` when None).
         seal_threshold: SEAL's confidence threshold.
         curiosity_min_prob: a class "was predicted" for a voxel if some observation gave it this.
+        view_hfov_deg: ``view-change``: the camera's horizontal field of view (degrees).
+        view_max_range_m: ``view-change``: the farthest centroid distance (m) that counts as a view.
+        view_sectors: ``view-change``: bearing sectors around an instance.
+        view_match_radius_m: ``view-change``: an instance is the same as one of the previous
+            macro-step when their centroids are this close (m) (instance ids change as the map grows).
+        view_signed: ``view-change``: reward the signed entropy change (agreeing views cost).
     """
 
     kind: str = "disagreement"
     scale: float | None = None
     seal_threshold: float = 0.9
     curiosity_min_prob: float = 0.5
+    view_hfov_deg: float = 79.0
+    view_max_range_m: float = 4.0
+    view_sectors: int = 8
+    view_match_radius_m: float = 0.5
+    view_signed: bool = False
 
     def __post_init__(self) -> None:
         if self.kind not in REWARD_KINDS:
@@ -86,7 +106,8 @@ class RewardConfig:
 
 
 #: Per-kind reward scales making one macro-step's reward about 0.1-1 (our choice).
-DEFAULT_REWARD_SCALES: dict[str, float] = {"disagreement": 1.0, "coverage": 0.1, "seal": 0.01, "curiosity": 0.01}
+DEFAULT_REWARD_SCALES: dict[str, float] = {"disagreement": 1.0, "view-change": 1.0, "coverage": 0.1, "seal": 0.01,
+                                           "curiosity": 0.01}
 
 
 @dataclass(frozen=True)
@@ -144,6 +165,10 @@ class ExplorerConfig:
             this many steps (and after every collision and new goal); 1 replans at every step.
             3 (our choice) makes planning 3x cheaper; the robot sees at least 0.75 m ahead of
             the two steps it may take on a slightly older map.
+        map_score_threshold: detections scoring lower are not put into the robot's online map
+            (issue 20): 0.5, the ``label`` step's default (``LabelConfig.map_score_threshold``),
+            so the robot seeks the disagreement the labeller will use; a detector checkpoint
+            outputs everything above 0.05. Runs recorded before this key used 0 (every detection).
         map: semantic voxel map settings (the label step's defaults).
         occupancy: explored/obstacle grid settings.
         reward: reward of a macro-step.
@@ -155,6 +180,7 @@ class ExplorerConfig:
     episode_steps: int = 300
     inflation_margin_m: float = 0.08
     replan_every: int = 3
+    map_score_threshold: float = 0.5
     map: MapConfig = field(default_factory=MapConfig)
     occupancy: OccupancyConfig = field(default_factory=OccupancyConfig)
     reward: RewardConfig = field(default_factory=RewardConfig)
@@ -168,6 +194,8 @@ class ExplorerConfig:
             raise InputError(f"--episode-steps must be at least 1, got {self.episode_steps}")
         if self.replan_every < 1:
             raise InputError(f"replan_every must be at least 1, got {self.replan_every}")
+        if not 0 <= self.map_score_threshold <= 1:
+            raise InputError(f"map_score_threshold must be in [0, 1], got {self.map_score_threshold}")
         ratio = self.observation.cell_m / self.occupancy.cell_m
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
             raise InputError(f"observation cell {self.observation.cell_m} m must be a multiple of the occupancy cell "
@@ -213,6 +241,9 @@ class PPOConfig:
             window's half-width (our choice: -1, i.e. about 3.5 m at the default window).
         normalize_reward: divide rewards by a running estimate of the return's standard deviation
             (SB3 VecNormalize, observations untouched).
+        heat_norm: standardise the goal map's logits over the window (our choice, the fix of the
+            mean-goal collapse, see :mod:`.network`); False: the network of policies before it.
+        log_beta_init: initial log temperature of the goal map (our choice: ln 4).
     """
 
     learning_rate: float = 2.5e-5
@@ -227,6 +258,8 @@ class PPOConfig:
     max_grad_norm: float = 0.5
     log_std_init: float = -1.0
     normalize_reward: bool = True
+    heat_norm: bool = True
+    log_beta_init: float = 1.3862943611198906
 
 
 @dataclass(frozen=True)

@@ -169,6 +169,8 @@ class Explorer:
                 return hit
         t = time.perf_counter()
         dets: FrameDetections = self.detector.detect(frame, view_id_of(key))
+        if self.config.map_score_threshold > 0 and len(dets):  # the labeller's threshold (ExplorerConfig)
+            dets = dets.select(dets.scores >= self.config.map_score_threshold)
         self.timing.detect += time.perf_counter() - t
         self.timing.detector_runs += 1
         obs = observe_frame(frame.depth, self.backend.intrinsics, frame.T_world_cam, dets, self.config.map)

@@ -3,7 +3,12 @@
 * :class:`PickerGoals` wraps the classic baselines of :mod:`lookaround_cli.policy.baselines`
   (``random-goals``, ``frontier``), which look at the robot's occupancy grid;
 * :class:`LearnedGoals` runs a trained goal policy on the observation of
-  :mod:`lookaround_cli.policy.observation`.
+  :mod:`lookaround_cli.policy.observation`;
+* ``greedy-disagreement`` (:class:`~.greedy.GreedyDisagreementGoals`): a non-learned control that
+  views the highest-disagreement instance from a new bearing, frontier otherwise;
+* ``untrained`` / ``untrained:SEED``: the Look Around network with random weights (seeded, the
+  settings new training runs start from) and the same goal sampling, the control that shows how
+  much of a trained policy's result the sampling alone gives.
 
 All of them see only the robot's own maps (:class:`~.state.ExplorationMap`) and pose.
 """
@@ -15,6 +20,7 @@ from typing import Protocol
 
 import numpy as np
 
+from lookaround_cli.errors import InputError
 from lookaround_cli.policy.baselines import GOAL_PICKERS, BaselineConfig, GoalPicker, make_goal_picker
 from lookaround_cli.policy.checkpoint import LoadedPolicy, load_policy
 from lookaround_cli.policy.observation import ObservationBuilder
@@ -95,14 +101,64 @@ class LearnedGoals:
         return self.builder.goal_from_action(a, pose)
 
 
+#: Goal-source names besides the baseline pickers and policy files.
+GREEDY = "greedy-disagreement"
+UNTRAINED = "untrained"
+CONTROL_NAMES: tuple[str, ...] = (GREEDY, UNTRAINED)
+#: Every built-in (non-file) policy name, as ``--policy`` takes it.
+BUILTIN_NAMES: tuple[str, ...] = (*GOAL_PICKERS, *CONTROL_NAMES)
+
+
+def untrained_policy(seed: int = 0) -> LoadedPolicy:
+    """The Look Around network with random weights drawn from ``seed`` (torch's global RNG untouched).
+
+    It has the architecture, observation window and goal distribution (``log_std_init``) a new
+    training run starts from (:func:`~.training.policy_kwargs_for` of the default config).
+    """
+    import torch
+
+    from lookaround_cli.policy.checkpoint import build_policy
+    from lookaround_cli.policy.config import ObservationConfig, TrainConfig
+    from lookaround_cli.policy.training import policy_kwargs_for
+
+    obs = ObservationConfig()
+    kw = policy_kwargs_for(TrainConfig())
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(int(seed))
+        pol = build_policy(obs, kw)
+    return LoadedPolicy(pol, obs, {"policy_kwargs": kw, "train": {"steps": 0, "seed": int(seed)}}, f"{UNTRAINED}:{int(seed)}")
+
+
+def _untrained_seed(spec: str) -> int | None:
+    """The seed of an ``untrained`` / ``untrained:SEED`` spec, None for other specs."""
+    if spec == UNTRAINED:
+        return 0
+    if spec.startswith(UNTRAINED + ":"):
+        try:
+            return int(spec.split(":", 1)[1])
+        except ValueError:
+            raise InputError(f"policy {spec!r}: expected untrained:SEED with an integer seed") from None
+    return None
+
+
 def make_goal_source(spec: str, agent_radius_m: float = 0.18, turn_deg: float = 30.0, grid_cell_m: float = 0.05,
                      deterministic: bool = True) -> GoalSource:
-    """A goal source from a CLI value: ``random-goals``, ``frontier``, or a policy file/folder.
+    """A goal source from a CLI value: ``random-goals``, ``frontier``, ``greedy-disagreement``,
+    ``untrained[:SEED]``, or a policy file/folder.
 
     Raises:
         InputError: for an unknown name or an unreadable policy.
     """
+    base = BaselineConfig(planner=PlannerConfig(agent_radius_m=agent_radius_m, turn_deg=turn_deg))
     if spec in GOAL_PICKERS:
-        return PickerGoals(make_goal_picker(spec, BaselineConfig(planner=PlannerConfig(agent_radius_m=agent_radius_m,
-                                                                                      turn_deg=turn_deg))))
+        return PickerGoals(make_goal_picker(spec, base))
+    if spec == GREEDY:
+        from lookaround_cli.policy.greedy import GreedyDisagreementGoals
+
+        return GreedyDisagreementGoals(baseline=base)
+    seed = _untrained_seed(spec)
+    if seed is not None:
+        src = LearnedGoals(untrained_policy(seed), grid_cell_m, deterministic)
+        src.name = spec
+        return src
     return LearnedGoals(load_policy(spec), grid_cell_m, deterministic)

@@ -8,7 +8,8 @@ of a user's recording. Outputs in ``OUT``::
 
     trace.csv                  per frame: episode, frame, stamp_ns, x, y, yaw, disagreement
                                (sum of H_t), explored_m2, instances
-    goals.json                 per decision point: episode, frame, stamp_ns, pose, goal
+    goals.json                 per decision point: episode, frame, stamp_ns, pose, goal (and, for
+                               greedy-disagreement, the reason: target instance, bearing sector)
     EPISODE_topdown.png        explored map + path + goals | final disagreement map
     EPISODE_trace.png          disagreement and explored area over the frames
     observations/EPISODE_NNNNNN.png   the policy's input at decision points (learned policies)
@@ -78,6 +79,15 @@ def estimate_floor_z(ds: Dataset, indices: list[int], max_frames: int = 12, perc
     return float(np.percentile(np.concatenate(zs), percentile))
 
 
+def _reason(source: GoalSource) -> dict[str, Any]:
+    """Why a goal source chose its last goal, when it says (greedy-disagreement: target instance, sector)."""
+    last = getattr(source, "last", None)
+    if not isinstance(last, dict) or not last:
+        return {}
+    return {"reason": {k: (np.round(np.asarray(v, float), 4).tolist() if isinstance(v, np.ndarray) else
+                           (round(v, 4) if isinstance(v, float) else v)) for k, v in last.items()}}
+
+
 def _safe(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9_.-]+", "_", name) or "episode"
 
@@ -144,6 +154,8 @@ def replay(dataset: Path | str, source: GoalSource, out: Path | str, config: Exp
             dets = cache[i]
             if dets.class_probs.shape[1] != K + 1:
                 raise InputError(f"{cache.root}: frame {i} has {dets.class_probs.shape[1]} class columns, expected {K + 1}")
+            if config.map_score_threshold > 0 and len(dets):  # the online map's (and labeller's) threshold
+                dets = dets.select(dets.scores >= config.map_score_threshold)
             depth = frame.depth
             assert depth is not None  # iter_frames loads depth unless told not to
             vo = observe_frame(depth, frame.intrinsics, T, dets, config.map)
@@ -160,7 +172,8 @@ def replay(dataset: Path | str, source: GoalSource, out: Path | str, config: Exp
                 goal_rows.append({"episode": ep, "frame": i, "stamp_ns": int(frame.stamp_ns),
                                   "pose": [round(v, 4) for v in pose],
                                   "goal": None if goal is None else [round(float(goal[0]), 4), round(float(goal[1]), 4)],
-                                  "disagreement": round(row["disagreement"], 4)})
+                                  "disagreement": round(row["disagreement"], 4),
+                                  **_reason(source)})
                 if isinstance(source, LearnedGoals) and source.last_obs is not None and n_pics < max_observation_pictures:
                     import cv2
 

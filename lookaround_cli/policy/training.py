@@ -2,13 +2,17 @@
 
 Output folder layout (``explore train --out DIR``)::
 
-    config.json                 the resolved TrainConfig, scenes and command
+    config.json                 the resolved TrainConfig, scenes, the command and every command
+                                that ran in the folder (``commands``: the first run, then each --resume)
     train_log.jsonl             one line per finished episode: cumulative steps, return, final
                                 disagreement, explored area...
     checkpoints/latest.zip      SB3 model with optimiser state (for --resume)
     checkpoints/latest_vecnormalize.pkl   reward-normalisation statistics
+    checkpoints/rng.pkl         Python/NumPy/torch and environment RNG state (a resumed run
+                                continues the random streams instead of restarting them)
     checkpoints/progress.json   steps/episodes done (written last: a checkpoint is complete
                                 when its progress.json says so)
+    reward_curve.json           the curve's points (steps, return, disagreement...), all runs so far
     reward_curve.png            episode return and explored area against steps
     policy.pt                   the exported policy (see :mod:`.checkpoint`)
     summary.json                wall time, steps, episodes, throughput, cache statistics
@@ -60,8 +64,24 @@ class TrainResult:
 
 
 def policy_kwargs_for(cfg: TrainConfig) -> dict[str, Any]:
-    """GoalMapPolicy arguments of a config (JSON-serialisable: stored in policy.pt)."""
-    return {"log_std_init": float(cfg.ppo.log_std_init)}
+    """GoalMapPolicy arguments of a config (JSON-serialisable: stored in policy.pt).
+
+    New runs use the standardised goal map (``heat_norm``, see :mod:`.network`), which keeps a
+    fresh policy's mean goals spread over the map instead of on the robot.
+    """
+    return {"log_std_init": float(cfg.ppo.log_std_init),
+            "features_extractor_kwargs": {"heat_norm": bool(cfg.ppo.heat_norm), "log_beta_init": float(cfg.ppo.log_beta_init)}}
+
+
+#: Explorer keys added after runs were recorded, with the value that reproduces what those runs did.
+LEGACY_EXPLORER: dict[str, Any] = {"map_score_threshold": 0.0}
+
+
+def _with_defaults(old: Any, new: Any) -> Any:
+    """``old`` with the keys it lacks (at any depth) taken from ``new`` (keys added since it was recorded)."""
+    if isinstance(old, dict) and isinstance(new, dict):
+        return {**new, **{k: _with_defaults(v, new.get(k)) for k, v in old.items()}}
+    return old
 
 
 def _resumed_config(cfg: TrainConfig, old: dict[str, Any], path: Path) -> TrainConfig:
@@ -78,9 +98,16 @@ def _resumed_config(cfg: TrainConfig, old: dict[str, Any], path: Path) -> TrainC
 
     from lookaround_cli.config_file import apply_to_dataclass
 
-    if "explorer" in old and old["explorer"] != to_jsonable(cfg.explorer):
-        raise InputError(f"--resume: the environment settings differ from {path}; use the same options")
-    ppo = apply_to_dataclass(cfg.ppo, old.get("ppo") or {}, f"{path} ppo")
+    if "explorer" in old:
+        legacy = {k: v for k, v in LEGACY_EXPLORER.items() if k not in old["explorer"]}
+        if legacy:  # recorded before these keys: the run continues as it was trained
+            cfg = replace(cfg, explorer=replace(cfg.explorer, **legacy))
+        if _with_defaults(old["explorer"], to_jsonable(cfg.explorer)) != to_jsonable(cfg.explorer):
+            raise InputError(f"--resume: the environment settings differ from {path}; use the same options")
+    old_ppo = dict(old.get("ppo") or {})
+    if old_ppo and "heat_norm" not in old_ppo:  # recorded before the goal-map fix: its network has raw logits
+        old_ppo.update(heat_norm=False, log_beta_init=0.0)
+    ppo = apply_to_dataclass(cfg.ppo, old_ppo, f"{path} ppo")
     sensor = apply_to_dataclass(cfg.sensor, old.get("sensor") or {}, f"{path} sensor")
     return replace(cfg, ppo=ppo, sensor=sensor, seed=int(old.get("seed", cfg.seed)))
 
@@ -101,6 +128,10 @@ class _TrainCallback:
         outer = self
 
         class _CB(BaseCallback):
+            def _on_training_start(self) -> None:
+                if outer.rng_path is not None:  # after learn()'s reseeded first reset: continue the saved streams
+                    restore_rng(self.model, outer.rng_path)
+
             def _on_step(self) -> bool:
                 return outer.on_step(self.locals, self.model)
 
@@ -112,6 +143,7 @@ class _TrainCallback:
         self.log_path = run / "train_log.jsonl"
         self.t0 = time.time()
         self.hit_rate: float | None = None
+        self.rng_path: Path | None = None
 
     def on_step(self, loc: dict, model: Any) -> bool:
         for info in loc.get("infos", []):
@@ -132,10 +164,54 @@ class _TrainCallback:
         return self.frames < self.total
 
 
+def _rng_state(model: Any) -> dict[str, Any]:
+    """The random state a resumed run continues from: Python, NumPy, torch and the environments'."""
+    import random
+
+    import numpy as np
+    import torch
+
+    st: dict[str, Any] = {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}
+    try:
+        st["envs"] = model.get_env().get_attr("np_random")
+    except Exception:  # noqa: BLE001 - an environment without a generator resumes from its seed
+        pass
+    return st
+
+
+def restore_rng(model: Any, path: Path, envs: bool = True) -> bool:
+    """Load ``checkpoints/rng.pkl`` (written with the checkpoint) into the global and environment RNGs.
+
+    Returns:
+        Whether a state was there.
+    """
+    import pickle
+    import random
+
+    import numpy as np
+    import torch
+
+    if not path.is_file():
+        return False
+    st = pickle.loads(path.read_bytes())
+    random.setstate(st["python"])
+    np.random.set_state(st["numpy"])
+    torch.set_rng_state(st["torch"])
+    if envs and "envs" in st:
+        env = model.get_env()
+        for i, g in enumerate(st["envs"]):
+            env.set_attr("np_random", g, indices=[i])
+            env.set_attr("_seeded", True, indices=[i])
+    return True
+
+
 def save_checkpoint(model: Any, run: Path, frames: int, episodes: int) -> None:
-    """Write ``checkpoints/latest.zip`` (+ normalisation stats), then ``progress.json`` last."""
+    """Write ``checkpoints/latest.zip`` (+ normalisation stats, RNG state), then ``progress.json`` last."""
+    import pickle
+
     ck = run / "checkpoints"
     ck.mkdir(parents=True, exist_ok=True)
+    write_bytes_atomic(ck / "rng.pkl", pickle.dumps(_rng_state(model)))
     tmp = ck / f".latest.partial-{os.getpid()}.zip"
     model.save(tmp)
     os.replace(tmp, ck / "latest.zip")
@@ -155,6 +231,13 @@ def read_log(run: Path) -> list[dict]:
     if not p.is_file():
         return []
     return [json.loads(line) for line in p.read_text().splitlines() if line.strip()]
+
+
+def reward_curve_points(rows: list[dict], reward_kind: str) -> dict[str, Any]:
+    """The reward curve as JSON: one point per finished episode (all runs of a resumed folder)."""
+    keys = ("frames", "return", "disagreement", "explored_m2", "instances")
+    return {"reward": reward_kind, "x": "frames (environment steps, cumulative)",
+            "points": [{k: r[k] for k in keys if k in r} for r in rows]}
 
 
 def train(scenes: list[SceneRef], out: Path | str, config: TrainConfig | None = None, resume: bool = False,
@@ -200,10 +283,13 @@ def train(scenes: list[SceneRef], out: Path | str, config: TrainConfig | None = 
         prepare_output_dir(run, overwrite, ("explore-train",))
         shutil.rmtree(run)
     run.mkdir(parents=True, exist_ok=True)
+    history: list[Any] = []
     if resume and (run / "config.json").is_file():
-        cfg = _resumed_config(cfg, json.loads((run / "config.json").read_text()), run / "config.json")
-    conf = {"format": "lookaround-explore-train", "command": command, "scenes": [s.key for s in scenes],
-            **to_jsonable(cfg)}
+        old_conf = json.loads((run / "config.json").read_text())
+        cfg = _resumed_config(cfg, old_conf, run / "config.json")
+        history = list(old_conf.get("commands") or [old_conf.get("command")])
+    conf = {"format": "lookaround-explore-train", "command": command, "commands": [*history, command],
+            "scenes": [s.key for s in scenes], **to_jsonable(cfg)}
     write_json_atomic(run / "config.json", conf)
 
     torch.set_num_threads(max(int(cfg.threads), 1))
@@ -231,6 +317,8 @@ def train(scenes: list[SceneRef], out: Path | str, config: TrainConfig | None = 
     if not resume and (run / "train_log.jsonl").exists():
         (run / "train_log.jsonl").unlink()
     cb = _TrainCallback(run, cfg.steps, done, episodes, cfg.checkpoint_every, progress)
+    if resume:
+        cb.rng_path = ck / "rng.pkl"
     t0 = time.time()
     stopped = False
     try:
@@ -257,8 +345,10 @@ def train(scenes: list[SceneRef], out: Path | str, config: TrainConfig | None = 
                   "sensor": to_jsonable(cfg.sensor)}
     pol = export_policy(cast(GoalMapPolicy, model.policy), cfg.explorer.observation, run / "policy.pt", policy_kwargs_for(cfg),
                         to_jsonable(cfg.explorer), train_meta)
-    save_reward_curve(read_log(run), run / "reward_curve.png",
+    rows = read_log(run)
+    save_reward_curve(rows, run / "reward_curve.png",
                       f"PPO, reward '{cfg.explorer.reward.kind}', {len(scenes)} scene(s), {cb.frames} steps")
+    write_json_atomic(run / "reward_curve.json", reward_curve_points(rows, cfg.explorer.reward.kind))
     venv.close()
     return TrainResult(run, pol, cb.frames, cb.episodes, wall, stopped)
 
