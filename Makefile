@@ -25,6 +25,8 @@ demo: setup
 	bash scripts/demo.sh $(PY)
 
 test: setup
+	$(PY) -m ruff check .
+	$(PY) -m mypy
 	$(PY) -m pytest -q tests
 
 clean:

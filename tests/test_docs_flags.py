@@ -4,7 +4,7 @@ Every ``lookaround ...`` command line in the code blocks and inline code of READ
 is resolved to its (sub)command, whose ``--help`` must run; every ``--flag`` on the line must appear
 in that help. A page about one command (its title is ``lookaround COMMAND ...``) also has each
 ``--flag`` of its inline code checked against that command (or, for a group, its subcommands); on
-other pages each inline ``--flag`` must be an option of some command.
+other pages each inline ``--flag`` must be an option of some command or benchmark script.
 ``python -m benchmarks.NAME`` lines must name a module that exists, and relative links must point
 at files (and headings) that exist.
 """
@@ -127,18 +127,25 @@ def test_documented_commands_and_flags_exist(page: Path) -> None:
     if cmd:
         scope = _subcommands(cmd) if _is_group(cmd) else [cmd]
         # flags of other commands named in the same inline span are checked above
-        spans = [s for s in INLINE.findall(text) if not s.strip().startswith("lookaround ")]
+        spans = [s for s in INLINE.findall(text)
+                 if not s.strip().startswith(("lookaround ", "python ", ".venv/", "benchmarks/"))]
         others = {w for s in spans for w in s.split() if w in _tree().commands and (w,) != cmd[:1]}
         extra = [(o,) for o in others]
         extra = [p for o in extra for p in (_subcommands(o) if _is_group(o) else [o])]
         for flag in sorted(_missing(_flags(spans), scope + extra)):
             problems.append(f"inline `{flag}` on the `lookaround {' '.join(cmd)}` page: no such option")
-    elif page.parent.name != "benchmarks":  # (there, inline flags are the scripts' own)
-        # a page about several commands: each inline flag must be an option of one of them
+    else:  # a page about several commands: each inline flag is an option of one of them, or of a benchmark script
         spans = [s for s in INLINE.findall(text) if not s.strip().startswith(("lookaround ", "python ", ".venv/", "benchmarks/"))]
-        for flag in sorted(_missing(_flags(spans), _all_commands())):
-            problems.append(f"inline `{flag}`: no lookaround command has it")
+        for flag in sorted(_missing(_flags(spans), _all_commands()) - _benchmark_flags()):
+            problems.append(f"inline `{flag}`: no lookaround command or benchmark script has it")
     assert not problems, f"{page.relative_to(ROOT)}:\n" + "\n".join(problems)
+
+
+@cache
+def _benchmark_flags() -> set[str]:
+    """The options the benchmark scripts declare (read from their argparse calls, not imported)."""
+    src = "".join(p.read_text() for p in (ROOT / "benchmarks").glob("*.py"))
+    return set(re.findall(r"add_argument\(\s*[\"'](--[a-z0-9][a-z0-9-]*)", src))
 
 
 @cache
@@ -184,3 +191,14 @@ def test_the_checker_finds_a_missing_flag() -> None:
     assert _resolve(_words("lookaround frobnicate --x")) == ((), ["frobnicate", "--x"])
     assert _resolve(_words("lookaround --debug explore run --scene s")) == (("explore", "run"), ["--scene", "s"])
     assert _missing({"--stride"}, [("ingest",)]) == set()
+
+
+def test_the_benchmarks_index_lists_every_result_and_script() -> None:
+    """benchmarks/README.md names every committed result, config and script of benchmarks/."""
+    bench = ROOT / "benchmarks"
+    index = (bench / "README.md").read_text()
+    names = [p.name.split(".")[0] for p in (bench / "results").iterdir() if not p.name.startswith(".")]
+    names += [p.stem for p in bench.glob("*.py") if p.stem not in ("__init__", "common")]
+    names += [p.name for p in bench.glob("*.yaml")]
+    missing = sorted(n for n in set(names) if n not in index)
+    assert not missing, f"benchmarks/README.md does not index: {', '.join(missing)}"

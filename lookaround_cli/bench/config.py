@@ -111,6 +111,10 @@ class Table1Config:
             simulator's true masks with view-dependent class noise, seeded by the row's seed: the
             error model the map can outvote; a diagnosis, not a label-free method).
         goal_interval: most steps spent on one goal.
+        explore_map_score_threshold: detections scoring lower stay out of the robot's online map
+            while exploring (``ExplorerConfig.map_score_threshold``). 0 (every detection) is what
+            every Table I run so far used and what the bundled policy was trained with; the
+            labeller's 0.5 is the issue-20 alignment for policies trained with it.
         finetune: :class:`~lookaround_cli.detection.engine.TrainConfig` keys shared by every cell
             (the soft/triplet switches are set per column).
         label: :class:`~lookaround_cli.labeling.config.LabelConfig` keys shared by every label method
@@ -135,6 +139,7 @@ class Table1Config:
     explore_detector: str = "detector"
     label_detections: str = "detector"
     goal_interval: int = 20
+    explore_map_score_threshold: float = 0.0
     finetune: dict[str, Any] = field(default_factory=_default_finetune)
     label: dict[str, Any] = field(default_factory=_default_label)
     detect_batch: int = 2

@@ -65,7 +65,7 @@ EXECUTION = ("jobs",)
 #: config keys (of the table and of the label configs) added after runs were recorded, with the value
 #: that computes what the code before them did: a recorded run that lacks one resumes when the new
 #: config has that value
-CONFIG_KEYS_ADDED: dict[str, Any] = {"label_detections": "detector"}
+CONFIG_KEYS_ADDED: dict[str, Any] = {"label_detections": "detector", "explore_map_score_threshold": 0.0}
 LABEL_KEYS_ADDED: dict[str, Any] = {"min_label_score": None}
 
 
@@ -232,6 +232,7 @@ class Table1Run:
         spec = self.cfg.rows_by_name()[row]
         det_spec = self.cfg.detector if self.cfg.explore_detector == "detector" else "gt-noisy"
         ex = ExplorerConfig(goal_interval=self.cfg.goal_interval, episode_steps=self.cfg.steps_per_scene,
+                            map_score_threshold=self.cfg.explore_map_score_threshold,
                             detector=DetectorConfig(spec=det_spec, cache=True))
         for j, scene_spec in enumerate(self.cfg.explore_scenes):
             log_dir, data_dir = self.log_dir(row, seed, scene_spec), self.data_dir(row, seed, scene_spec)

@@ -36,7 +36,7 @@ _state: dict = {"debug": False, "interrupt": None}
 _display_type_rich = typer.core.TyperOption.display_type_rich
 
 
-def _flag_without_type(self: typer.core.TyperOption, ctx):  # type: ignore[no-untyped-def]
+def _flag_without_type(self: typer.core.TyperOption, ctx):
     if self.is_flag and not self.count:
         return None
     return _display_type_rich(self, ctx)
@@ -113,7 +113,7 @@ def main(argv: list[str] | None = None) -> int:
     try:  # the installed typer bundles its own click: `click.exceptions.ClickException` never matches
         from typer._click.exceptions import ClickException
     except ImportError:  # pragma: no cover - a typer that uses the click package again
-        from click.exceptions import ClickException
+        from click.exceptions import ClickException  # type: ignore[assignment]  # the same class in its own package
 
     _register()
     _state["interrupt"] = None

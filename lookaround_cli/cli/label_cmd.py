@@ -96,7 +96,7 @@ def label(
     if artefacts is not None:
         check_not_input(artefacts, [ds.root, *ds_inputs, out_path, config], "--artefacts", inside_ok=[ds.root])
     with progress_bar("label", unit="frames") as update:
-        stage = {"name": None}
+        stage: dict[str, str | None] = {"name": None}
 
         def progress(name: str, done: int, total: int) -> None:
             stage["name"] = name

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields
+from typing import Self
 
 import numpy as np
 
@@ -82,7 +83,7 @@ class IngestStats:
                 self.depth_min_m = lo if self.depth_min_m is None else min(self.depth_min_m, lo)
                 self.depth_max_m = hi if self.depth_max_m is None else max(self.depth_max_m, hi)
 
-    def finish(self) -> "IngestStats":
+    def finish(self) -> Self:
         """Compute the depth median; returns self."""
         if self._hist is not None and self._hist.sum() > 0:
             c = np.cumsum(self._hist)

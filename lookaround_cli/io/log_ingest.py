@@ -12,11 +12,9 @@ Memory is bounded by the pairing and pose-wait windows, whatever the log size.
 
 from __future__ import annotations
 
-import math
 from collections import Counter, deque
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Callable
 
 import cv2
@@ -25,7 +23,6 @@ import numpy as np
 from lookaround_cli.errors import InputError
 from lookaround_cli.geometry.camera import Intrinsics
 from lookaround_cli.geometry.distortion import Undistorter
-from lookaround_cli.geometry.se3 import invert
 from lookaround_cli.geometry.tf_tree import TfLookupError, TfTree
 from lookaround_cli.io.dataset import DatasetWriter, encode_depth_png, encode_depth_png_mm
 from lookaround_cli.io.image_codecs import decode_color, decode_depth, decode_depth_mm
@@ -327,6 +324,7 @@ def ingest_log(reader: LogReader, topics: list[TopicInfo], choice: TopicChoice, 
                     intr = intrinsics_from_info(msg, choice.info or "camera info")
                     writer.add_camera(camera, intr)
                 if cfg.undistort:
+                    assert intr is not None  # given in the config, or just read from this message
                     und = Undistorter(intr, msg.D, msg.distortion_model, choice.info or "")
                     stats.undistorted = und.needed
                 elif any(abs(x) > 1e-9 for x in msg.D):

@@ -72,7 +72,7 @@ def _sqlite_errors() -> tuple[type[Exception], ...]:
 # UnicodeDecodeError: a damaged topic name, type or message definition; MemoryError: a damaged record
 # length that asks for an impossible allocation; AssertionError: rosbags checks ROS 1 record headers
 # with assert.
-_READ_ERRORS = (AnyReaderError, ReaderError1, ReaderError2, SerdeError, TypesysError, OSError, struct.error,
+_READ_ERRORS: tuple[type[Exception], ...] = (AnyReaderError, ReaderError1, ReaderError2, SerdeError, TypesysError, OSError, struct.error,
                 UnicodeDecodeError, MemoryError, AssertionError, *_sqlite_errors())
 
 
@@ -142,7 +142,7 @@ def _strip(frame: str) -> str:
 
 
 def _stamp_ns(stamp: Any) -> int:
-    nsec = getattr(stamp, "nanosec", None)
+    nsec: Any = getattr(stamp, "nanosec", None)
     if nsec is None:
         nsec = getattr(stamp, "nsec", 0)
     return int(stamp.sec) * 1_000_000_000 + int(nsec)
@@ -179,8 +179,8 @@ class _Span:
             if hasattr(owner, "storages"):  # rosbag2 DirectoryReader: merge over its storage files
                 spans = [self.of(c) for s in owner.storages for c in s.connections
                          if c.topic == conn.topic and c.msgtype == conn.msgtype]
-                spans = [s for s in spans if s is not None]
-                return (min(s[0] for s in spans), max(s[1] for s in spans)) if spans else None
+                found = [s for s in spans if s is not None]
+                return (min(s[0] for s in found), max(s[1] for s in found)) if found else None
             if hasattr(owner, "dbconn"):
                 return self._sqlite(owner, conn)
             if hasattr(owner, "chunks"):
@@ -247,7 +247,7 @@ class RosbagReader:
             # Logs without embedded definitions (ROS 2 Humble sqlite3) use the standard ones.
             self._reader = AnyReader(self._open_paths, default_typestore=default)
             self._reader.open()
-        except (*_READ_ERRORS, KeyError) as e:  # KeyError: a damaged definition naming an unknown type
+        except _READ_ERRORS + (KeyError,) as e:  # KeyError: a damaged definition naming an unknown type
             error = self._open_error(e)
             self._cleanup()
             raise error from None
@@ -404,10 +404,10 @@ class RosbagReader:
         gen = self._reader.messages(connections=conns)
         try:
             conn, _, raw = next(gen)
-            msg = self._reader.deserialize(raw, conn.msgtype)
+            msg: Any = self._reader.deserialize(raw, conn.msgtype)
         except StopIteration:
             return
-        except (*_READ_ERRORS, KeyError) as e:
+        except _READ_ERRORS + (KeyError,) as e:
             log.warning("%s: cannot read the first message of %s: %s", self.paths[0], info.name, e)
             return
         finally:
@@ -458,7 +458,7 @@ class RosbagReader:
             conn, log_ns, raw = item
             try:
                 msg = self._reader.deserialize(raw, conn.msgtype)
-            except (*_READ_ERRORS, KeyError) as e:
+            except _READ_ERRORS + (KeyError,) as e:
                 raise InputError(f"{self.paths[0]}: topic {conn.topic}: cannot decode a {conn.msgtype} message "
                                  f"({e}); the log is damaged or its message definition is wrong") from None
             try:

@@ -26,7 +26,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -324,6 +324,8 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
             codet = CoDetections(cfg.map) if cfg.merge_codetected else None
             z_lows: list[float] = []
             cache: dict[int, np.ndarray] = {}
+            depth: np.ndarray | None  # in pass 2, None for a reused projection whose depth is not needed
+            proj: FrameProjection | None
             budget = cfg.depth_cache_mb * 2**20
             for i in g.frames:
                 t0 = time.perf_counter()
@@ -371,7 +373,7 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
 
             def project(i: int, rs: RenderSet, last: bool) -> tuple[np.ndarray, FrameProjection]:
                 t0 = time.perf_counter()
-                depth = cache.pop(i, None) if last else cache.get(i)
+                depth = cache.pop(i, None) if last else cache.get(i)  # noqa: B023  (called within this group's iteration)
                 if depth is None:
                     depth = ds.load_depth(i)
                 timer.add("read_depth_s", time.perf_counter() - t0)
@@ -401,6 +403,7 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
                     done_support += 1
                     if progress:
                         progress("view support", done_map + done_support + done_proj, total)
+                assert cfg.min_view_support is not None  # support_pass
                 keep = support.keep(cfg.min_view_support)
                 gr.view_support = support.ratio()[keep]
                 if not keep.all():
@@ -443,6 +446,7 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
                 annotations.extend(anns)
                 n_lab[i] = len(anns)
                 if occ is not None:
+                    assert depth is not None  # loaded above whenever the occupancy map needs it
                     occ.integrate(depth, intr, T)
                 if i in samples:
                     sample_lab[i] = anns
@@ -510,7 +514,7 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
     if gt is not None:
         from lookaround_cli.evaluation.label_quality import label_quality
 
-        raw_anns = []
+        raw_anns: list[dict[str, Any]] = []
         for i, (b, lab, s) in raw_boxes.items():
             for k in range(len(lab)):
                 raw_anns.append({"id": len(raw_anns) + 1, "image_id": i + 1, "category_id": int(lab[k]),
@@ -572,7 +576,7 @@ def _demote_unsure(anns: list[dict], min_score: float, i: int,
         sc = np.array([a["score"] for a in low], np.float64)
         inst = np.array([a["instance_id"] for a in low], np.int64)
         new = (b, c, sc, inst)
-        low_boxes[i] = tuple(np.concatenate([o, n]) for o, n in zip(low_boxes[i], new)) if i in low_boxes else new
+        low_boxes[i] = cast(LowBoxes, tuple(np.concatenate([o, n]) for o, n in zip(low_boxes[i], new))) if i in low_boxes else new
     for k, a in enumerate(keep):
         a["id"] = first_id + k
     return keep
@@ -695,7 +699,7 @@ def _record(recorder, ds: Dataset, i: int, anns: list[dict], classes: tuple[str,
     intr = ds.intrinsics(i)
     rec = ds.records[i]
     cls_img = np.zeros((intr.height, intr.width), np.uint16)
-    if proj is not None and len(proj):
+    if proj is not None and proj.labels is not None and len(proj):
         # Map labels (instance rows) to classes through the annotations' order (= proj.ids order).
         lut = np.zeros(int(proj.ids.max()) + 2, np.uint16)
         lut[proj.ids + 1] = [a["category_id"] for a in anns]
