@@ -2,8 +2,11 @@
 
 Issue 19's acceptance figures, for the view-dependent family (``viewdep-target`` scenes, the detector
 ``compact_viewdep.pt`` trained on photo-like views of ``viewdep-source`` scenes) beside the old
-``shifted`` family and its detector ``compact_source.pt``, on the same scene seeds (unseen by both
-detectors: they were trained on seeds 1-20 and validated on seed 50):
+``shifted`` family and its detector ``compact_source.pt``, on the same scene seeds (unseen by every
+detector: they were trained on seeds 1-20 and validated on seed 50). The family ``viewdep-wide`` is a
+second detector of the same world, ``compact_viewdep_wide.pt`` (a wider photo distribution), measured
+on the ``viewdep`` family's very scenes and frames (``--families viewdep-wide`` adds its row and leaves
+the others as they are in ``premise.json``):
 
 1. explored frames: ``lookaround sim record --policy frontier`` (300 steps, the paper's episode),
    detections of the family's detector, then the premise measurement
@@ -25,7 +28,7 @@ methods with their defaults. Uncertainty: per-scene figures are reported beside 
 
 Run (from the repository root; about 5 minutes per scene and family on 2 busy cores)::
 
-    .venv/bin/python -m benchmarks.premise [--work DIR] [--families viewdep shifted] [--seeds 100 101 102]
+    .venv/bin/python -m benchmarks.premise [--work DIR] [--families viewdep viewdep-wide shifted] [--seeds 100 101 102]
 
 Writes ``benchmarks/results/premise.{json,md}`` and, per family, ``premise_<family>.png`` (agreement
 and accuracy against each viewing factor) and ``premise_<family>_agreement.md`` (the full measurement).
@@ -49,9 +52,18 @@ from benchmarks.common import RESULTS, ROOT, WORK
 FAMILIES: dict[str, dict[str, str]] = {
     "viewdep": {"style": "viewdep-target", "weights": "data_samples/detector/compact_viewdep.pt", "name": "compact_viewdep"},
     "shifted": {"style": "shifted", "weights": "data_samples/detector/compact_source.pt", "name": "compact_source"},
+    # a second detector on the viewdep family's own scenes and frames (``data``): only its detections,
+    # labels (file names prefixed with the detector) and evaluations are computed
+    "viewdep-wide": {"style": "viewdep-target", "weights": "data_samples/detector/compact_viewdep_wide.pt",
+                     "name": "compact_viewdep_wide", "data": "viewdep"},
 }
 STEPS = 300
 TEST_VIEWS = 100
+
+
+def data_dir(fam: str) -> str:
+    """The work sub-folder holding a family's explored frames and test sets (shared by detectors of one world)."""
+    return FAMILIES[fam].get("data", fam)
 
 
 def run(args: list[str], log: Path) -> None:
@@ -72,12 +84,12 @@ def prepare(fam: str, seed: int, work: Path, log: Path, tests: bool = True) -> N
     sc = work / "scenes" / f"{f['style']}-{seed}"
     if not (sc / "scene.json").is_file():
         run(["sim", "scene", "--style", f["style"], "--seed", str(seed), "--out", str(sc)], log)
-    ex = work / fam / f"explore-{seed}"
+    ex = work / data_dir(fam) / f"explore-{seed}"
     if not (ex / "dataset.json").is_file():
         run(["sim", "record", str(sc), "--format", "dataset", "--policy", "frontier", "--steps", str(STEPS),
              "--seed", str(seed), "--out", str(ex)], log)
     for kind, cmd in (("robot", "testset"), ("photos", "photos")) if tests else ():
-        ds = work / fam / f"{kind}-{seed}"
+        ds = work / data_dir(fam) / f"{kind}-{seed}"
         if not (ds / "dataset.json").is_file():
             run(["sim", cmd, str(sc), "--n", str(TEST_VIEWS), "--seed", str(seed), "--out", str(ds)], log)
 
@@ -87,12 +99,12 @@ def scene_pipeline(fam: str, seed: int, work: Path, log: Path) -> dict[str, Any]
     f = FAMILIES[fam]
     sc = work / "scenes" / f"{f['style']}-{seed}"
     prepare(fam, seed, work, log)
-    ex = work / fam / f"explore-{seed}"
+    ex = work / data_dir(fam) / f"explore-{seed}"
     if not (ex / "detections" / f["name"]).exists():
         run(["detect", str(ex), "--weights", f["weights"], "--detector", f["name"]], log)
     out: dict[str, Any] = {"seed": seed, "explored_frames": STEPS + 1}
     for method in ("reconciliation", "self-training"):
-        lab = ex / "labels" / f"{method}.json"
+        lab = ex / "labels" / (f"{f['name']}-{method}.json" if "data" in f else f"{method}.json")
         summ = lab.with_name(lab.stem + ".summary.json")
         if not summ.is_file():
             run(["label", str(ex), "--detections", f["name"], "--method", method, "--out", str(lab), "--no-artefacts",
@@ -100,7 +112,7 @@ def scene_pipeline(fam: str, seed: int, work: Path, log: Path) -> dict[str, Any]
         q = json.loads(summ.read_text())["quality"]["labels"]["overall"]
         out[method] = {k: q[k] for k in ("tp", "labels", "gt", "precision", "recall")}
     for kind, cmd in (("robot", "testset"), ("photos", "photos")):
-        ds = work / fam / f"{kind}-{seed}"
+        ds = work / data_dir(fam) / f"{kind}-{seed}"
         if not (ds / "dataset.json").is_file():
             run(["sim", cmd, str(sc), "--n", str(TEST_VIEWS), "--seed", str(seed), "--out", str(ds)], log)
         ev = ds / "reports" / f"eval-{f['name']}"
@@ -122,7 +134,7 @@ def pooled_agreement(fam: str, seeds: list[int], work: Path, detections: str | N
     from lookaround_cli.evaluation.view_agreement import measure_view_agreement
 
     name = detections or FAMILIES[fam]["name"]
-    results = [measure_view_agreement(work / fam / f"explore-{seed}", name) for seed in seeds]
+    results = [measure_view_agreement(work / data_dir(fam) / f"explore-{seed}", name) for seed in seeds]
     res = _pool(results)
     res.inputs.update({"dataset": f"{fam}: explored frames of seeds {seeds}", "detections": name, "frames": len(seeds) * (STEPS + 1)})
     return res, {seed: r.summary for seed, r in zip(seeds, results)}
@@ -134,7 +146,7 @@ def explore_and_detect(fam: str, seed: int, work: Path, log: Path) -> Path:
     sc = work / "scenes" / f"{f['style']}-{seed}"
     if not (sc / "scene.json").is_file():
         run(["sim", "scene", "--style", f["style"], "--seed", str(seed), "--out", str(sc)], log)
-    ex = work / fam / f"explore-{seed}"
+    ex = work / data_dir(fam) / f"explore-{seed}"
     if not (ex / "dataset.json").is_file():
         run(["sim", "record", str(sc), "--format", "dataset", "--policy", "frontier", "--steps", str(STEPS),
              "--seed", str(seed), "--out", str(ex)], log)
@@ -229,7 +241,7 @@ def markdown(doc: dict) -> str:
     L = ["# The premise, measured (issue 19)", "", f"`{doc['command']}`", "",
          f"Explored frames: `sim record --policy frontier --steps {STEPS}` in each scene; test sets: {TEST_VIEWS} random robot "
          f"viewpoints (`sim testset`) and {TEST_VIEWS} photo-like views (`sim photos`) of the same scenes. Scene seeds "
-         f"{doc['seeds']} (unseen by both detectors). Machine: {doc['machine']}.", "",
+         f"{doc['seeds']} (unseen by every detector). Machine of the last run: {doc['machine']}.", "",
          "| family | detector | objects (>= 3 views) | view agreement (median) | modal class right | view detection rate | "
          "view accuracy | mAP@50 robot views | mAP@50 photo-like views | gap | reconciliation labels P / R | self-training labels P / R |",
          "|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
@@ -239,17 +251,17 @@ def markdown(doc: dict) -> str:
                  f"{_p(f['modal_correct_share'])} % | {_p(f['view_detection_rate'])} % | {_p(f['view_accuracy'])} % | "
                  f"{f['map50_robot_mean']} | {f['map50_photos_mean']} | {f['map50_gap']} | "
                  f"{_p(rc['precision'])} / {_p(rc['recall'])} % | {_p(st['precision'])} / {_p(st['recall'])} % |")
-    L += [""] + [f"- {f['style']} rows: `{f['command']}`" for f in doc["families"].values() if f.get("command")]
+    L += [""] + [f"- {f['style']} / `{f['name']}` rows: `{f['command']}`" for f in doc["families"].values() if f.get("command")]
     L += ["", "Targets (issue 19, view-dependent family): view agreement <= 0.70 with modal class right >= 60 %; mAP@50 on "
           "robot views 20-45 and >= 10 points below photo-like views; reconciliation labels above self-training in both "
           "precision and recall; render >= 40 fps (benchmarks/results/render.md).", "", "## Per scene", "",
-          "| family | seed | agreement (median) | modal right | mAP@50 robot | mAP@50 photos | recon P / R | self-training P / R |",
-          "|---|---:|---:|---:|---:|---:|---:|---:|"]
+          "| family | detector | seed | agreement (median) | modal right | mAP@50 robot | mAP@50 photos | recon P / R | self-training P / R |",
+          "|---|---|---:|---:|---:|---:|---:|---:|---:|"]
     for f in doc["families"].values():
         for r in f["per_scene"]:
             a = f["agreement_per_scene"][str(r["seed"])]
             rc, st = r["reconciliation"], r["self-training"]
-            L.append(f"| {f['style']} | {r['seed']} | {_n(a['agreement_median'])} | {_p(a['modal_correct_share'])} % | "
+            L.append(f"| {f['style']} | `{f['name']}` | {r['seed']} | {_n(a['agreement_median'])} | {_p(a['modal_correct_share'])} % | "
                      f"{r['map50_robot']} | {r['map50_photos']} | {_p(rc['precision'])} / {_p(rc['recall'])} | "
                      f"{_p(st['precision'])} / {_p(st['recall'])} |")
     if doc.get("noise_fit"):
@@ -284,7 +296,10 @@ def main() -> None:
                            "machine": f"{os.cpu_count()} cores, load {os.getloadavg()[0]:.1f}", "families": {}}
     prev = RESULTS / "premise.json"
     if prev.is_file():  # keep the families not rerun this time
-        doc["families"] = {k: v for k, v in json.loads(prev.read_text()).get("families", {}).items() if k not in args.families}
+        old = json.loads(prev.read_text())
+        doc["families"] = {k: v for k, v in old.get("families", {}).items() if k not in args.families}
+        if old.get("noise_fit") and not args.fit_noise:
+            doc["noise_fit"] = old["noise_fit"]
     if args.prepare_only:
         for fam in args.families:
             for seed in args.seeds:
@@ -300,7 +315,7 @@ def main() -> None:
         res, per_scene = pooled_agreement(fam, args.seeds, args.work)
         adoc = write_agreement(res, f"premise_{fam}", f"{FAMILIES[fam]['style']} explored frames, {FAMILIES[fam]['name']}")
         doc["families"][fam] = dict(summarise(fam, rows, adoc), agreement_per_scene={str(k): v for k, v in per_scene.items()},
-                                    factors=adoc["factors"], command=doc["command"])
+                                    factors=adoc["factors"], command=doc["command"], machine=doc["machine"])
         if fam == "viewdep" and args.fit_noise:
             doc["noise_fit"] = fit_and_compare(args.val_seeds, args.seeds, args.work, log)
     doc["wall_s"] = round(time.time() - t0, 1)
