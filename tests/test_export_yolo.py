@@ -160,3 +160,24 @@ def test_coco_export_reads_back_through_pycocotools(labelled, tmp_path: Path, ca
     assert "--overwrite" in capsys.readouterr().err
     assert main(["label", str(root), "--export-only", "--export", "coco", "--export-dir", str(out), "--overwrite"]) == 0
     assert main(["label", str(root), "--export-only", "--export", "voc", "--export-dir", str(tmp_path / "x")]) == 2
+
+
+def test_export_overwrite_replaces_only_an_earlier_export(labelled, tmp_path: Path, capsys) -> None:
+    """``--overwrite`` on ``--export-dir`` follows every command's output-folder rule (issue 25)."""
+    root, _ = labelled
+    mine = tmp_path / "my_training_set"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("not lookaround's")
+    args = ["label", str(root), "--export-only", "--export", "yolo", "--export-dir"]
+    assert main([*args, str(mine), "--overwrite"]) == 2
+    assert "refusing to replace" in capsys.readouterr().err
+    assert (mine / "notes.txt").read_text() == "not lookaround's"  # kept
+    # the dataset's own files are never an export folder
+    assert main([*args, str(root / "rgb"), "--overwrite"]) == 2
+    assert (root / "rgb").is_dir() and any((root / "rgb").iterdir())
+    # an earlier export is replaced, and marks itself as one
+    out = tmp_path / "yolo"
+    assert main([*args, str(out)]) == 0
+    marker = json.loads((out / "lookaround_export.json").read_text())
+    assert marker["format"] == "lookaround-export" and marker["kind"] == "yolo"
+    assert main([*args, str(out), "--overwrite"]) == 0 and (out / "data.yaml").is_file()

@@ -76,6 +76,7 @@ KINDS: dict[str, tuple[str, Callable[[Path], bool]]] = {
     "explore-eval": ("an explore eval report (evaluation.json)", _is_explore_eval),
     "replay": ("an explore replay (goals.json, trace.csv, summary.json)", _is_replay),
     "table1": ("a bench table1 run (config.json)", _format_is("config.json", "lookaround-table1")),
+    "export": ("a label export (lookaround_export.json)", _format_is("lookaround_export.json", "lookaround-export")),
 }
 
 

@@ -45,7 +45,7 @@ def export_coco(dataset_root: Path | str, labels: dict, out: Path | str, val_fra
         InputError: an image file is missing; OutputExistsError: ``out`` exists.
     """
     root, out = Path(dataset_root), Path(out)
-    tmp = staging_dir(out, overwrite)
+    tmp = staging_dir(out, overwrite, root, "coco")
     rep = ExportReport(out)
     try:
         by_image = coco_io.index_by_image(labels)

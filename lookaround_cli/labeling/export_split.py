@@ -12,7 +12,7 @@ import shutil
 import tempfile
 from pathlib import Path
 
-from lookaround_cli.errors import InputError, OutputExistsError
+from lookaround_cli.errors import InputError
 
 SPLITS = ("train", "val")
 
@@ -54,19 +54,41 @@ def export_names(images: list[dict]) -> dict[int, str]:
     return out
 
 
-def staging_dir(out: Path, overwrite: bool) -> Path:
+#: the file that marks a folder as a lookaround label export (what ``--overwrite`` may replace)
+EXPORT_MARKER = "lookaround_export.json"
+EXPORT_FORMAT = "lookaround-export"
+
+
+def staging_dir(out: Path, overwrite: bool, dataset_root: Path, kind: str) -> Path:
     """A fresh temporary folder beside ``out`` to write the export into (see :func:`commit_dir`).
 
+    The output-folder rule of every command applies (:func:`lookaround_cli.io.output_dir.prepare_output_dir`):
+    the export may lie inside the dataset but never over its own files, and ``--overwrite`` replaces
+    only an earlier export (marked by :data:`EXPORT_MARKER`, written here first).
+
+    Args:
+        out: the export folder.
+        overwrite: the user passed ``--overwrite``.
+        dataset_root: the dataset the labels are for (an input).
+        kind: ``yolo`` or ``coco``, recorded in the marker.
+
     Raises:
-        OutputExistsError: ``out`` exists, is not empty, and ``overwrite`` is false.
+        OutputExistsError: ``out`` exists and is not empty, and either ``overwrite`` is false or it
+            is not an earlier export.
+        InputError: ``out`` is, contains or overlaps the dataset's own files.
     """
-    if out.exists() and (not out.is_dir() or any(out.iterdir())) and not overwrite:
-        raise OutputExistsError(f"{out}: the export folder exists; choose another or pass --overwrite")
+    from lookaround_cli import __version__
+    from lookaround_cli.io.atomic import write_json_atomic
+    from lookaround_cli.io.output_dir import prepare_output_dir
+
+    prepare_output_dir(out, overwrite, ("export",), what="--export-dir", inputs=(dataset_root,),
+                       inside_ok=(dataset_root,))
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
     umask = os.umask(0)
     os.umask(umask)
     tmp.chmod(0o777 & ~umask)  # mkdtemp makes 0700 folders; give the export a plain folder's permissions
+    write_json_atomic(tmp / EXPORT_MARKER, {"format": EXPORT_FORMAT, "kind": kind, "tool": f"lookaround {__version__}"})
     return tmp
 
 

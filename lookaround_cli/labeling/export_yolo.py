@@ -123,7 +123,7 @@ def export_yolo(dataset_root: Path | str, labels: dict, out: Path | str, val_fra
     root, out = Path(dataset_root), Path(out)
     names = [str(c["name"]) for c in sorted(labels["categories"], key=lambda c: int(c["id"]))]
     rank = {int(c["id"]): k + 1 for k, c in enumerate(sorted(labels["categories"], key=lambda c: int(c["id"])))}
-    tmp = staging_dir(out, overwrite)
+    tmp = staging_dir(out, overwrite, root, "yolo")
     rep = ExportReport(out)
     try:
         by_image = coco_io.index_by_image(labels)
