@@ -120,3 +120,15 @@ def test_config_keys_and_validation(tmp_path):
         TrainConfig(optimizer="adam").validate()
     with pytest.raises(InputError, match="soft_alpha"):
         TrainConfig(losses=LossConfig(soft_alpha=1.5)).validate()
+
+
+def test_overwrite_leaves_no_checkpoint_of_the_earlier_run(setup):
+    """A run started again with ``overwrite`` must not leave the old run's best.pt beside the new one."""
+    root, ds, ckpt = setup
+    out = root / "redo"
+    train([LabelSource(ds)], out, _tiny(epochs=1, select="best-val"), init_weights=ckpt, val_sources=[LabelSource(ds)])
+    assert (out / "best.pt").is_file()
+    train([LabelSource(ds)], out, _tiny(max_steps=1), init_weights=ckpt, overwrite=True)  # select="last": no best.pt
+    assert not (out / "best.pt").exists()
+    assert (out / "model.pt").is_file() and (out / "last.pt").is_file()
+    assert json.loads((out / "config.json").read_text())["selection"]["rule"] == "last"

@@ -418,6 +418,9 @@ def train(sources: list[LabelSource], out_dir: Path | str, config: TrainConfig =
     log = MetricsLog(out, enabled=info.is_main, resume_epoch=start_epoch if state is not None else None)
     if info.is_main:
         out.mkdir(parents=True, exist_ok=True)
+        if state is None:  # a fresh run (or --overwrite): no checkpoint of an earlier run may stay beside it
+            for stale in (last_path, best_path, model_path, out / "loss_curve.png"):
+                stale.unlink(missing_ok=True)
         write_json_atomic(out / "config.json", {"train": config_json, "model_config": cfg.to_dict(),
                                                 "data": data.report.to_dict(), "selection_rule": config.select,
                                                 "accumulation": accum, "steps_per_epoch": steps_per_epoch})
