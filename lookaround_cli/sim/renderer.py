@@ -319,29 +319,9 @@ class Renderer:
     def _shade(self, origin: np.ndarray, d: np.ndarray, t: np.ndarray, rtri: np.ndarray, uv: np.ndarray,
                nrm: np.ndarray, shadows: bool) -> np.ndarray:
         """(N, 3) uint8 colours of all pixels (misses are black: the sentinel rows are zero)."""
-        p = d * t[:, None]
-        p += origin
-        mat = np.take(self.tri_material, rtri)
-        axis = np.take(self.tri_axis, rtri)
-        pa = np.where(axis == 0, p[:, 1], p[:, 0])
-        pb = np.where(axis == 2, p[:, 1], p[:, 2])
-        alb = albedo(self.materials, mat, pa, pb, p[:, 2])
-        if shadows:
-            L = np.take(self.tri_light_pos, rtri, axis=0)
-            L -= p
-            sgn = np.where(np.einsum("ij,ij->i", nrm, d) > 0, np.float32(-2e-3), np.float32(2e-3))
-            srays = np.empty((len(t), 6), np.float32)
-            srays[:, :3] = p + nrm * sgn[:, None]
-            srays[:, 3:] = L
-            occ = self.rc.test_occlusions(self._o3d.core.Tensor.from_numpy(srays), tnear=0.0, tfar=0.995,
-                                          nthreads=self.config.threads).numpy()
-            irr = self._interp(self._irr_rest, rtri, uv)
-            irr += self._interp(self._irr_lamp, rtri, uv) * (~occ)[:, None]
-        else:
-            irr = self._interp(self._irr_all, rtri, uv)
-        alb *= irr
-        np.clip(alb, 0, 4095, out=alb)
-        return np.take(self._lut, alb.astype(np.int16))
+        rad, _, _ = self._radiance(origin, d, t, rtri, uv, nrm, shadows)
+        np.clip(rad, 0, 4095, out=rad)
+        return np.take(self._lut, rad.astype(np.int16))
 
     # ------------------------------------------------------------------ view-dependent shading
     def _radiance(self, origin: np.ndarray, d: np.ndarray, t: np.ndarray, rtri: np.ndarray, uv: np.ndarray,
