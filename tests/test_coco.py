@@ -138,3 +138,19 @@ def test_decode_joined_counts_matches_pycocotools():
         coco.decode_joined_counts(np.frombuffer(strings[5] + b"o", np.uint8), 1, h, w)
     with pytest.raises(InputError, match="sum to"):
         coco.decode_joined_counts(np.frombuffer(strings[5], np.uint8), 1, h, w + 1)
+
+
+def test_read_json_names_the_file_and_what_it_is(tmp_path):
+    """One reader for every JSON input (COCO files, predictions, eval inputs), one line per failure."""
+    from lookaround_cli.io.coco import read_json
+
+    (tmp_path / "ok.json").write_text('{"a": 1}')
+    assert read_json(tmp_path / "ok.json", "predictions file") == {"a": 1}
+    with pytest.raises(InputError, match=r"missing.json: predictions file not found"):
+        read_json(tmp_path / "missing.json", "predictions file")
+    (tmp_path / "bad.json").write_text("{")
+    with pytest.raises(InputError, match=r"bad.json: predictions file is invalid JSON"):
+        read_json(tmp_path / "bad.json", "predictions file")
+    (tmp_path / "bin.json").write_bytes(b"\xff\xfe\x00\x81")
+    with pytest.raises(InputError, match=r"bin.json: predictions file is not a JSON text file"):
+        read_json(tmp_path / "bin.json", "predictions file")

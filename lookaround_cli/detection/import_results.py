@@ -176,17 +176,6 @@ class _FrameIndex:
         return hits[0] if len(hits) == 1 and hits[0] is not None else None
 
 
-def _read_json(path: Path, what: str) -> Any:
-    if not path.is_file():
-        raise InputError(f"{path}: {what} not found")
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as e:
-        raise InputError(f"{path}: invalid JSON ({e})") from None
-    except UnicodeDecodeError:
-        raise InputError(f"{path}: not a JSON text file") from None
-
-
 def _categories(doc: Any, where: str) -> dict[int, str] | None:
     if not isinstance(doc, dict) or "categories" not in doc:
         return None
@@ -266,7 +255,7 @@ def read_predictions(dataset: Dataset, path: Path | str, config: ImportConfig = 
     """
     config.validate()
     path = Path(path)
-    doc = _read_json(path, "predictions file")
+    doc = coco_io.read_json(path, "predictions file")
     if isinstance(doc, dict) and "annotations" in doc:
         items = doc["annotations"]
     elif isinstance(doc, list):
@@ -274,7 +263,7 @@ def read_predictions(dataset: Dataset, path: Path | str, config: ImportConfig = 
     else:
         raise InputError(f"{path}: expected the COCO results format: a JSON list of detections, "
                          "or an object with 'annotations' (and optional 'images', 'categories')")
-    ref_doc = _read_json(Path(config.ids_from), "ids_from COCO file") if config.ids_from else None
+    ref_doc = coco_io.read_json(Path(config.ids_from), "ids_from COCO file") if config.ids_from else None
     where_ref = str(config.ids_from)
     cats = _categories(doc, str(path))
     if cats is None and ref_doc is not None:

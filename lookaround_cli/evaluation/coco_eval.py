@@ -9,7 +9,6 @@ Inputs are a COCO ground-truth dict and predictions either as a COCO *results* l
 from __future__ import annotations
 
 import copy
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -18,6 +17,7 @@ import numpy as np
 
 from lookaround_cli.detection.class_map import normalise_name
 from lookaround_cli.errors import InputError
+from lookaround_cli.io.coco import read_json
 
 
 def read_coco(path_or_obj: Path | str | dict | list, what: str) -> Any:
@@ -28,13 +28,7 @@ def read_coco(path_or_obj: Path | str | dict | list, what: str) -> Any:
     """
     if isinstance(path_or_obj, (dict, list)):
         return path_or_obj
-    p = Path(path_or_obj)
-    if not p.is_file():
-        raise InputError(f"{p}: {what} file not found")
-    try:
-        return json.loads(p.read_text())
-    except json.JSONDecodeError as e:
-        raise InputError(f"{p}: {what} is not valid JSON ({e})") from None
+    return read_json(path_or_obj, f"{what} file")
 
 
 def check_ground_truth(gt: Any, where: str = "ground truth") -> dict:

@@ -245,20 +245,34 @@ def validate_coco(coco: Any, where: str = "COCO file") -> dict:
     return coco
 
 
+def read_json(path: Path | str, what: str) -> Any:
+    """The JSON document in ``path``, with one-line errors naming the file.
+
+    Args:
+        path: the file.
+        what: what the file is, for messages (``"COCO file"``, ``"predictions file"``).
+
+    Raises:
+        InputError: the file is missing, not text, or not valid JSON.
+    """
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(f"{p}: {what} not found")
+    try:
+        return json.loads(p.read_text())
+    except json.JSONDecodeError as e:
+        raise InputError(f"{p}: {what} is invalid JSON ({e})") from None
+    except UnicodeDecodeError:
+        raise InputError(f"{p}: {what} is not a JSON text file") from None
+
+
 def load_coco(path: Path | str) -> dict:
     """Read and validate a COCO JSON file.
 
     Raises:
         InputError: if the file is missing, not JSON or not COCO.
     """
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"{p}: COCO file not found")
-    try:
-        coco = json.loads(p.read_text())
-    except json.JSONDecodeError as e:
-        raise InputError(f"{p}: invalid JSON ({e})") from None
-    return validate_coco(coco, str(p))
+    return validate_coco(read_json(path, "COCO file"), str(path))
 
 
 def save_coco(path: Path | str, coco: dict) -> None:
