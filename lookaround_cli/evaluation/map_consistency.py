@@ -38,8 +38,8 @@ import numpy as np
 
 from lookaround_cli import __version__
 from lookaround_cli.errors import InputError
-from lookaround_cli.evaluation.view_agreement import (AgreementConfig, ObjectStats, Views, _mean, _median, check_report_dir,
-                                                      match_frame, object_statistics)
+from lookaround_cli.evaluation.view_agreement import (VIEW_COLUMNS, AgreementConfig, ObjectStats, Views, _mean, _median,
+                                                      check_report_dir, collect_frame, object_statistics)
 
 FORMAT = "lookaround-map-consistency"
 VERSION = 1
@@ -182,27 +182,16 @@ def collect_instance_views(dataset: Any, source: Any, labels: dict, config: Cons
         f = frame_of.get(int(a["image_id"]))
         if f is not None:
             per.setdefault(f, []).append(a)
-    cols: dict[str, list[np.ndarray]] = {k: [] for k in ("frame", "object_id", "ref_class", "pred_class", "iou", "probs")}
+    cols: dict[str, list[np.ndarray]] = {k: [] for k in VIEW_COLUMNS}
     frames = sorted(per)
     for n, i in enumerate(frames):
         anns = per[i]
         intr = dataset.intrinsics(i)
         masks = np.stack([coco_io.segmentation_to_mask(a["segmentation"], intr.height, intr.width) for a in anns])
         boxes = np.array([a["bbox"] for a in anns], np.float64).reshape(-1, 4)
-        dets = source.get(i, None)
-        idx, iou = match_frame(masks, boxes, dets, mcfg)
-        got = idx >= 0
-        pred = np.zeros(len(anns), np.int64)
-        pred[got] = dets.labels[idx[got]]
-        probs = np.zeros((len(anns), K + 1), np.float32)
-        if got.any():
-            probs[got] = dets.class_probs[idx[got]]
-        cols["frame"].append(np.full(len(anns), i, np.int64))
-        cols["object_id"].append(np.array([int(a["instance_id"]) for a in anns], np.int64))
-        cols["ref_class"].append(np.array([int(a["category_id"]) for a in anns], np.int64))
-        cols["pred_class"].append(pred)
-        cols["iou"].append(iou)
-        cols["probs"].append(probs)
+        collect_frame(cols, i, np.array([int(a["instance_id"]) for a in anns], np.int64),
+                      np.array([int(a["category_id"]) for a in anns], np.int64), masks, boxes,
+                      source.get(i, None), mcfg, K)
         if progress:
             progress(n + 1, len(frames))
 

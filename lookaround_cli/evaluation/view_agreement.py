@@ -174,6 +174,41 @@ def match_frame(gt_masks: np.ndarray, gt_boxes: np.ndarray, dets: FrameDetection
     return out, vals
 
 
+#: the per-view columns :func:`collect_frame` fills (one array per frame each)
+VIEW_COLUMNS = ("frame", "object_id", "ref_class", "pred_class", "iou", "probs")
+
+
+def collect_frame(cols: dict[str, list], frame: int, object_ids: np.ndarray, ref_class: np.ndarray,
+                  masks: np.ndarray, boxes: np.ndarray, dets: FrameDetections, cfg: AgreementConfig,
+                  num_classes: int) -> None:
+    """Match one frame's reference views to its detections and append them to ``cols``.
+
+    Args:
+        cols: :data:`VIEW_COLUMNS` -> list of per-frame arrays, appended to in place.
+        frame: the frame index.
+        object_ids: (N,) the objects (or map instances) the views belong to.
+        ref_class: (N,) their reference class ids (ground truth, or the map's consensus).
+        masks: (N, H, W) bool reference masks; boxes: (N, 4) COCO xywh (px).
+        dets: the frame's detections.
+        cfg: matching settings.
+        num_classes: K (probability rows have K + 1 entries).
+    """
+    n = len(object_ids)
+    idx, iou = match_frame(masks, boxes, dets, cfg)
+    got = idx >= 0
+    pred = np.zeros(n, np.int64)
+    pred[got] = dets.labels[idx[got]]
+    probs = np.zeros((n, num_classes + 1), np.float32)
+    if got.any():
+        probs[got] = dets.class_probs[idx[got]]
+    cols["frame"].append(np.full(n, frame, np.int64))
+    cols["object_id"].append(np.asarray(object_ids, np.int64))
+    cols["ref_class"].append(np.asarray(ref_class, np.int64))
+    cols["pred_class"].append(pred)
+    cols["iou"].append(iou)
+    cols["probs"].append(probs)
+
+
 # ----------------------------------------------------------------------------- views and objects
 @dataclass
 class Views:
@@ -423,7 +458,7 @@ def collect_views(dataset: Any, source: Any, gt: Any, config: AgreementConfig | 
     """
     cfg = (config or AgreementConfig()).validate()
     K = len(gt.classes)
-    cols: dict[str, list] = {k: [] for k in ("frame", "object_id", "ref_class", "pred_class", "iou", "probs")}
+    cols: dict[str, list] = {k: [] for k in VIEW_COLUMNS}
     fac: dict[str, list[float]] = {f: [] for f in FACTORS}
     n = len(dataset)
     for i in range(n):
@@ -435,19 +470,7 @@ def collect_views(dataset: Any, source: Any, gt: Any, config: AgreementConfig | 
             depth = dataset.load_depth(i) if need_depth else None
             dets = source.get(i, depth)
             masks = g.masks(intr.height, intr.width)
-            idx, iou = match_frame(masks, g.boxes, dets, cfg)
-            got = idx >= 0
-            pred = np.zeros(len(g), np.int64)
-            pred[got] = dets.labels[idx[got]]
-            probs = np.zeros((len(g), K + 1), np.float32)
-            if got.any():
-                probs[got] = dets.class_probs[idx[got]]
-            cols["frame"].append(np.full(len(g), i, np.int64))
-            cols["object_id"].append(g.instance_ids.astype(np.int64))
-            cols["ref_class"].append(g.labels.astype(np.int64))
-            cols["pred_class"].append(pred)
-            cols["iou"].append(iou)
-            cols["probs"].append(probs)
+            collect_frame(cols, i, g.instance_ids, g.labels, masks, g.boxes, dets, cfg, K)
             for j, v in enumerate(views):
                 for f in FACTORS:
                     x = v.get(f)
