@@ -30,6 +30,7 @@ Writes ``benchmarks/results/explore.json`` and ``benchmarks/results/explore.md``
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import os
 import platform
@@ -50,7 +51,7 @@ from lookaround_cli.policy.scenes import parse_scenes
 CHECKPOINT = ROOT / "data_samples" / "detector" / "compact_source.pt"
 
 
-def _compact_detector():
+def _compact_detector(min_score: float = 0.0):
     from lookaround_cli.detection.class_map import ClassMap
     from lookaround_cli.detection.config import InferenceConfig, compact_config
     from lookaround_cli.detection.inference import Detector, DetectorInfo
@@ -58,26 +59,31 @@ def _compact_detector():
 
     if CHECKPOINT.is_file():
         det = Detector.from_weights(CHECKPOINT, config=InferenceConfig(batch_size=1, threads=1, device="cpu"))
-        return CheckpointDetections.from_detector(det, "compact_source"), "compact_source.pt"
+        return CheckpointDetections.from_detector(det, "compact_source", min_score), "compact_source.pt"
     cfg = compact_config()
     torch.manual_seed(0)
     det = Detector(build_detector(cfg).eval(), DetectorInfo(cfg, ClassMap.from_names(cfg.class_names, cfg.class_names), "0" * 64, "random"),
                    InferenceConfig(batch_size=1, threads=1, precision="fp32", score_thresh=0.05, device="cpu"))
-    return CheckpointDetections.from_detector(det, "compact-random"), "random weights (timing only)"
+    return CheckpointDetections.from_detector(det, "compact-random", min_score), "random weights (timing only)"
 
 
-def run_variant(scene: str, detector: str, cache: bool, episodes: int, seed: int, workload: str = "random") -> dict:
+def run_variant(scene: str, detector: str, cache: bool, episodes: int, seed: int, workload: str = "random",
+                floor: bool = False) -> dict:
+    """One row: ``floor`` lets the checkpoint detector skip the detections the map drops
+    (:func:`~lookaround_cli.policy.detectors.raise_score_floor`, the library's default since issue 24;
+    without it, the detector as before: masks of every detection scoring >= 0.05)."""
     cfg = ExplorerConfig(detector=DetectorConfig(spec="gt-noisy" if detector == "gt-noisy" else "checkpoint", cache=cache))
     sensor = SensorConfig(seed=seed, color=detector != "gt-noisy")
     env = ExploreEnv(parse_scenes([scene]), cfg, sensor, scene_cache_dir=str(ROOT / "benchmarks" / "_work" / "explore" / "scenes"))
     weights = "stand-in"
     if detector != "gt-noisy":
-        src, weights = _compact_detector()
+        src, weights = _compact_detector(cfg.map_score_threshold if floor else 0.0)
         env._shared_detector = src  # reuse one loaded detector for the scene
         env.config = replace(env.config, detector=replace(env.config.detector, spec=str(CHECKPOINT)))
     rng = np.random.default_rng(seed)
     frames, macro = 0, 0
-    t0 = time.perf_counter()
+    outcome = hashlib.sha256()  # every observation and reward: equal digests = the same exploration
+    t0, c0 = time.perf_counter(), time.process_time()
     for e in range(episodes):
         if workload == "repeat":
             env.reset(seed=seed)
@@ -86,15 +92,20 @@ def run_variant(scene: str, detector: str, cache: bool, episodes: int, seed: int
             env.reset(seed=seed if e == 0 else None)
         done = False
         while not done:
-            _, _, term, trunc, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+            obs, rew, term, trunc, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
+            for v in (obs.values() if isinstance(obs, dict) else [obs]):
+                outcome.update(np.ascontiguousarray(v).tobytes())
+            outcome.update(np.float64(rew).tobytes())
             frames += info["frames"]
             macro += 1
             done = term or trunc
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     t = env.explorer.timing.to_dict()
     cs = env.cache_stats()
-    return {"workload": workload, "detector": detector, "weights": weights, "cache": cache, "episodes": episodes, "steps": frames, "goals": macro,
+    return {"workload": workload, "detector": detector, "weights": weights, "cache": cache, "score_floor": floor,
+            "outcome_sha256": outcome.hexdigest()[:16], "episodes": episodes, "steps": frames, "goals": macro,
             "wall_s": round(wall, 2), "steps_per_s": round(frames / wall, 2), "goals_per_s": round(macro / wall, 3),
+            "cpu_s": round(cpu, 2), "steps_per_cpu_s": round(frames / cpu, 2), "load_average_1min": round(os.getloadavg()[0], 1),
             "detector_runs": int(t["detector_runs"]), "cache_hit_rate": round(cs["hit_rate"], 3),
             "time_split_s": {k: round(v, 2) for k, v in t.items() if k.endswith("_s")}}
 
@@ -103,11 +114,11 @@ def run_train(scene: str, steps: int, seed: int) -> dict:
     """PPO training throughput: environment steps/s including the PPO updates (a throwaway run folder)."""
     import tempfile
 
-    from lookaround_cli.policy.config import TrainConfig
+    from lookaround_cli.policy.config import PPOTrainConfig
     from lookaround_cli.policy.training import train
 
     with tempfile.TemporaryDirectory() as tmp:
-        cfg = TrainConfig(steps=steps, seed=seed, checkpoint_every=10**9, sensor=SensorConfig(seed=seed))
+        cfg = PPOTrainConfig(steps=steps, seed=seed, checkpoint_every=10**9, sensor=SensorConfig(seed=seed))
         t0 = time.perf_counter()
         r = train(parse_scenes([scene]), f"{tmp}/run", cfg, scene_cache_dir=str(ROOT / "benchmarks" / "_work" / "explore" / "scenes"))
         wall = time.perf_counter() - t0
@@ -167,9 +178,10 @@ def main() -> None:
             if det == "compact" and args.skip_compact:
                 continue
             for cache in (False, True):
-                r = run_variant(args.scene, det, cache, n, args.seed, workload)
-                print(json.dumps(r), flush=True)
-                rows.append(r)
+                for floor in ((False, True) if det == "compact" else (False,)):
+                    r = run_variant(args.scene, det, cache, n, args.seed, workload, floor)
+                    print(json.dumps(r), flush=True)
+                    rows.append(r)
     prev = ROOT / "benchmarks" / "results" / "explore.json"
     if "env" not in modes and prev.is_file():  # keep the variants measured before, and their command
         old = json.loads(prev.read_text())
@@ -177,6 +189,8 @@ def main() -> None:
         env_command = old.get("env_command", old.get("command"))
     else:
         env_command = "python -m benchmarks.bench_explore " + " ".join(sys.argv[1:])
+    if not policy_rows and prev.is_file():  # likewise the training and evaluation rows
+        policy_rows = json.loads(prev.read_text()).get("training_and_evaluation", [])
     out = {"benchmark": "explore env steps/s", "scene": args.scene, "sensor": "128x96", "replan_every": 3,
            "machine": {"cpu": platform.processor() or platform.machine(), "cores": os.cpu_count(), "torch_threads": 1,
                        "note": "2 cores shared with other jobs: absolute numbers are noisy, ratios less so"},
@@ -187,13 +201,35 @@ def main() -> None:
     (res / "explore.json").write_text(json.dumps(out, indent=2) + "\n")
     lines = ["# Look Around environment throughput", "", f"Scene `{args.scene}`, 128x96 frames, random goals, 300-step episodes, "
              "one thread, same seeds for every row. `python -m benchmarks.bench_explore`.", "",
-             "| workload | detector | cache | episodes | steps/s | goals/s | detector runs / frames | cache hit rate | sensor s | detector s | maps s (incl. detector) | plan s |",
-             "|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|"]
+             "Score floor: the compact detector skips the masks of detections the online map drops "
+             "(`raise_score_floor`, the library's default since issue 24); off = the detector as before.", "",
+             "| workload | detector | cache | score floor | episodes | steps/s | goals/s | detector runs / frames | cache hit rate | "
+             "sensor s | detector s | maps s (incl. detector) | plan s | outcome |",
+             "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for r in rows:
         ts = r["time_split_s"]
-        lines.append(f"| {r['workload']} | {r['detector']} ({r['weights']}) | {'on' if r['cache'] else 'off'} | {r['episodes']} | {r['steps_per_s']:.1f} | "
-                     f"{r['goals_per_s']:.2f} | {r['detector_runs']} / {r['steps'] + r['episodes']} | {r['cache_hit_rate']:.2f} | "
-                     f"{ts['sensor_s']:.1f} | {ts['detect_s']:.1f} | {ts['maps_s']:.1f} | {ts['plan_s']:.1f} |")
+        floor = "-" if r["detector"] == "gt-noisy" else "on" if r.get("score_floor") else "off"
+        lines.append(f"| {r['workload']} | {r['detector']} ({r['weights']}) | {'on' if r['cache'] else 'off'} | {floor} | {r['episodes']} | "
+                     f"{r['steps_per_s']:.1f} | {r['goals_per_s']:.2f} | {r['detector_runs']} / {r['steps'] + r['episodes']} | "
+                     f"{r['cache_hit_rate']:.2f} | {ts['sensor_s']:.1f} | {ts['detect_s']:.1f} | {ts['maps_s']:.1f} | {ts['plan_s']:.1f} | "
+                     f"`{r.get('outcome_sha256', '')}` |")
+    loads = [r["load_average_1min"] for r in rows if "load_average_1min" in r]
+    if loads:
+        lines += ["", f"1-min load average at the end of each row: {min(loads):.1f}-{max(loads):.1f} (2 shared cores: "
+                  "wall-clock rates follow the load; steps per CPU-second are in explore.json and in the ratios below)."]
+    pairs = [(a, b) for a in rows for b in rows if a["detector"] == b["detector"] == "compact" and not a.get("score_floor")
+             and b.get("score_floor") and (a["workload"], a["cache"]) == (b["workload"], b["cache"])]
+    if pairs:
+        lines += ["", "Compact detector, score floor on over off (same run, same seeds; target >= 2x the off row, issue 24):", "",
+                  "| workload | cache | steps/s ratio | steps per CPU-s: off, on | ratio per CPU-s | detector s ratio | same outcome |",
+                  "|---|---|---:|---:|---:|---:|---|"]
+        lines += [f"| {a['workload']} | {'on' if a['cache'] else 'off'} | {b['steps_per_s'] / a['steps_per_s']:.2f} | "
+                  f"{a['steps_per_cpu_s']:.1f}, {b['steps_per_cpu_s']:.1f} | {b['steps_per_cpu_s'] / a['steps_per_cpu_s']:.2f} | "
+                  f"{a['time_split_s']['detect_s'] / max(b['time_split_s']['detect_s'], 1e-9):.2f} | "
+                  f"{'yes' if a.get('outcome_sha256') == b.get('outcome_sha256') else 'NO'} |" for a, b in pairs]
+        lines += ["", "How far from the target and what limits it: with the floor a step costs about 36 CPU ms, 22 of them "
+                  "in the detector; 2x the floor-off rate needs about 25 ms, so a detector twice as fast again (batching "
+                  "a macro-step's views, a smaller input: `docs/benchmarks.md`, \"Exploration with the real detector\")."]
     if policy_rows:
         lines += ["", "## Training and evaluation (stand-in detector, cache on, 128x96)", "",
                   "| mode | policy | episodes | steps | steps/s |", "|---|---|---:|---:|---:|"]

@@ -48,6 +48,8 @@ from scipy.spatial import cKDTree
 
 from benchmarks.common import ROOT, DictMap, downsample, load_frames
 
+from lookaround_cli.config_override import override
+from lookaround_cli.core.detections import FrameDetections, boxes_from_masks
 from lookaround_cli.geometry.camera import Intrinsics
 from lookaround_cli.io import coco as coco_io
 from lookaround_cli.io.dataset import DatasetWriter
@@ -55,7 +57,6 @@ from lookaround_cli.labeling import LabelConfig, RenderSet, project_frame, run_l
 from lookaround_cli.labeling.annotate import projection_annotations
 from lookaround_cli.labeling.consolidate import CoDetections, codetection_groups, merge_instances
 from lookaround_cli.mapping.config import MapConfig
-from lookaround_cli.mapping.detections import FrameDetections, boxes_from_masks
 from lookaround_cli.mapping.instances import extract_instances
 from lookaround_cli.mapping.noise import depth_segments
 from lookaround_cli.mapping.voxel_map import SemanticVoxelMap
@@ -193,9 +194,9 @@ def bench_resolution(name: str, frames: list, args) -> dict:
     out = root / "labels" / "bench.json"
     t_step = best_of(lambda: run_label(root, src, out, cfg, overwrite=True), args.repeats, "step")
     res = run_label(root, src, out, cfg, overwrite=True)
-    t_step_art = best_of(lambda: run_label(root, src, out, cfg.updated({"artefacts": True}), overwrite=True), 1, "step_art")
+    t_step_art = best_of(lambda: run_label(root, src, out, override(cfg, {"artefacts": True}), overwrite=True), 1, "step_art")
     # the same without the view-support pass (the paper's map: every instance kept)
-    t_step_nosup = best_of(lambda: run_label(root, src, out, cfg.updated({"min_view_support": None}), overwrite=True),
+    t_step_nosup = best_of(lambda: run_label(root, src, out, override(cfg, {"min_view_support": None}), overwrite=True),
                            args.repeats, "step_nosup")
     # the same step with OpenCV's default thread pool (the rest of the run uses --cv-threads)
     prev = cv2.getNumThreads()
@@ -318,7 +319,11 @@ def write_md(results: dict, path: Path) -> None:
               f"{r['640x480']['frames']} frames ({r['640x480']['instances_dropped_by_view_support']}): a frame is projected "
               "again after the view-support pass when a dropped instance touched it (a splat in the image or a membership "
               "pixel), here every frame. Where the time goes and how far from the 50 frames/s target this is: "
-              "`docs/benchmarks.md`.", ""]
+              "`docs/benchmarks.md`.", "",
+              f"Target and limit at 640x480: the whole step runs at {r['640x480']['cpu_time_fps']['label_step']:.1f} frames per "
+              f"CPU-second against the target of 50 ({r['640x480']['cpu_time_fps']['label_step'] / 50:.2f}x); this input's limit "
+              "with the view-support pass is the step without its second projection of every frame, "
+              f"{r['640x480']['cpu_time_fps']['label_step_without_view_support']:.1f} (the view-support-off row).", ""]
     path.write_text("\n".join(lines))
 
 

@@ -37,6 +37,7 @@ from pathlib import Path
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 from lookaround_cli import __version__
+from lookaround_cli.config_override import override
 from lookaround_cli.errors import InputError
 from lookaround_cli.evaluation.label_quality import label_quality
 from lookaround_cli.labeling.config import LabelConfig
@@ -72,7 +73,7 @@ def score_variant(datasets: list[Path], keys: dict, work: Path) -> dict:
     Returns:
         ``{"tp", "labels", "gt", "precision", "recall", "per_dataset": {name: {...}}, "seconds"}``.
     """
-    cfg = LabelConfig(method="seal").updated(dict(keys, artefacts=False, viz_samples=0), "variant")
+    cfg = override(LabelConfig(method="seal"), dict(keys, artefacts=False, viz_samples=0), "variant")
     tot = {"tp": 0, "labels": 0, "gt": 0}
     per: dict[str, dict] = {}
     t0 = time.perf_counter()

@@ -65,7 +65,7 @@ def viewpoints(scene: Scene, sim: Simulator, n: int, seed: int) -> list[np.ndarr
     rng = np.random.default_rng(seed)
     xy = scene.nav.sample(rng, 0.18, n)
     yaw = rng.uniform(-math.pi, math.pi, n)
-    from lookaround_cli.sim.agent import AgentState
+    from lookaround_cli.core.robot import AgentState
 
     return [sim.camera_pose(AgentState(float(p[0]), float(p[1]), float(a))) for p, a in zip(xy, yaw)]
 

@@ -31,8 +31,8 @@ from scipy.spatial import cKDTree
 
 from benchmarks.common import ROOT, K, DictMap, downsample, load_frames
 
+from lookaround_cli.core.detections import FrameDetections
 from lookaround_cli.mapping.config import MapConfig
-from lookaround_cli.mapping.detections import FrameDetections
 from lookaround_cli.mapping.noise import depth_segments
 from lookaround_cli.mapping.voxel_map import SemanticVoxelMap, mask_points, world_points
 

@@ -20,7 +20,7 @@ Protocol (written before the run; also the top of ``consistency_rank.md``):
   detection of the instance's consensus class) on the detector's *own* map, the default of
   ``eval --consistency``. Secondary: the same on *shared* instances (the map of the off-the-shelf
   ``compact_source`` detections, ``eval --consistency --labels``), the median agreement and the mean
-  detection rate. Settings: the defaults of :class:`~lookaround_cli.evaluation.map_consistency.ConsistencyConfig`
+  detection rate. Settings: the defaults of :class:`~lookaround_cli.labeling.map_consistency.ConsistencyConfig`
   (chosen on the bundled sample log with ground-truth detections, not on these detectors).
 - **Statistics.** Spearman's rho between score and mAP@50 over the detectors (scipy), with a 95 %
   bootstrap interval (detectors resampled, 2000 draws) and the p-value; the share of detector pairs
@@ -70,7 +70,8 @@ SCORES = ("consistency", "consistency_shared", "agreement_median", "detection_ra
 def held_out_datasets(work: Path, steps: int, log: Any) -> list[Path]:
     """Record (or reuse) the held-out frontier recordings as datasets."""
     from lookaround_cli.policy.scenes import parse_scenes
-    from lookaround_cli.sim.recorder import RecordConfig, record
+    from lookaround_cli.policy.record import record
+    from lookaround_cli.sim.recorder import RecordConfig
     from lookaround_cli.sim.simulator import SimConfig
 
     out = []
@@ -99,7 +100,7 @@ def detectors(runs: list[Path]) -> list[dict[str, Any]]:
 
 def pooled(results: list[Any]) -> dict[str, Any]:
     """Instance statistics pooled over several datasets' consistency results."""
-    from lookaround_cli.evaluation.map_consistency import summarise_instances
+    from lookaround_cli.labeling.map_consistency import summarise_instances
     from lookaround_cli.evaluation.view_agreement import ObjectStats
 
     parts = [r.instances for r in results]
@@ -171,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
     from lookaround_cli.detection.inference import Detector
     from lookaround_cli.evaluation.checkpoint_eval import detector_results, load_ground_truth, pool_coco
     from lookaround_cli.evaluation.coco_eval import evaluate_boxes
-    from lookaround_cli.evaluation.map_consistency import measure_map_consistency
+    from lookaround_cli.labeling.map_consistency import measure_map_consistency
     from lookaround_cli.io.dataset import Dataset
     from lookaround_cli.labeling.pipeline import run_label
 

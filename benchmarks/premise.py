@@ -167,11 +167,12 @@ def _pool(results: list[Any]) -> Any:
 
 def fit_and_compare(val_seeds: list[int], test_seeds: list[int], work: Path, log: Path) -> dict:
     """Fit the gt-noisy stand-in on the validation scenes' explored frames; measure it beside the detector on the test scenes'."""
+    from lookaround_cli.detection.sources import GroundTruth, NoisyGroundTruthSource
     from lookaround_cli.evaluation.noise_fit import fit_factor_noise
-    from lookaround_cli.evaluation.view_agreement import FACTOR_TITLES, _default_bins, bin_label, measure_view_agreement
+    from lookaround_cli.evaluation.view_agreement import FACTOR_TITLES, _default_bins, measure_view_agreement
+    from lookaround_cli.viz.agreement import bin_label
     from lookaround_cli.io.atomic import write_json_atomic
     from lookaround_cli.io.dataset import Dataset
-    from lookaround_cli.labeling.sources import GroundTruth, NoisyGroundTruthSource
 
     f = FAMILIES["viewdep"]
     val = [measure_view_agreement(explore_and_detect("viewdep", s, work, log), f["name"]) for s in val_seeds]

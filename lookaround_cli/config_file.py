@@ -1,4 +1,8 @@
-"""Config files for commands: TOML, YAML or JSON, keys named like the dataclass fields / CLI options."""
+"""Config files for commands: TOML, YAML or JSON, keys named like the dataclass fields / CLI options.
+
+:func:`load_config_file` reads one into a plain dict; :func:`lookaround_cli.config_override.override`
+applies it to a config dataclass.
+"""
 
 from __future__ import annotations
 
@@ -6,12 +10,9 @@ import dataclasses
 import json
 import tomllib
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any
 
 from lookaround_cli.errors import InputError
-
-T = TypeVar("T")
-
 
 def load_config_file(path: Path | str | None, section: str | None = None) -> dict[str, Any]:
     """Read a TOML (``.toml``), YAML (``.yaml``/``.yml``) or JSON file; return the ``[section]`` table if it has
@@ -43,15 +44,6 @@ def load_config_file(path: Path | str | None, section: str | None = None) -> dic
     if section and isinstance(data.get(section), dict):
         data = data[section]
     return {k.replace("-", "_"): v for k, v in data.items()}
-
-
-def apply_to_dataclass(obj: T, values: dict[str, Any], where: str) -> T:
-    """Return a copy of dataclass ``obj`` with ``values`` set; unknown keys raise InputError."""
-    names = {f.name for f in dataclasses.fields(obj)}  # type: ignore[arg-type]
-    unknown = sorted(set(values) - names)
-    if unknown:
-        raise InputError(f"{where}: unknown option(s) {', '.join(unknown)} (known: {', '.join(sorted(names))})")
-    return dataclasses.replace(obj, **values)  # type: ignore[type-var]
 
 
 def to_jsonable(obj: Any) -> Any:

@@ -74,7 +74,7 @@ def test_an_installed_prefix_is_found_without_the_checkout(wheel: Path, tmp_path
     assert Path(cfg.explore_scenes[0]) == share / "data_samples" / "scenes" / "shifted-seed3"
     # generator specs and unknown names are left as they are
     assert resolve_path("shifted:300") == "shifted:300"
-    with pytest.raises(InputError, match="--policy nowhere"):
+    with pytest.raises(InputError, match="`policy` nowhere"):
         resolve_policy_path("nowhere")
 
 

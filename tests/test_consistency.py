@@ -12,7 +12,7 @@ from lookaround_cli.geometry import se3
 from lookaround_cli.geometry.camera import Intrinsics
 from lookaround_cli.geometry.consistency import check_pose_consistency
 from lookaround_cli.io.dataset import Dataset, DatasetWriter
-from lookaround_cli.io.folder_reader import FolderOptions, ingest_folder
+from lookaround_cli.io.folder import FolderOptions, ingest_folder
 
 PRIMESENSE = dict(fx=525.0, fy=525.0, cx=319.5, cy=239.5)
 SLAMBOOK = dict(fx=518.0, fy=519.0, cx=325.5, cy=253.5)

@@ -13,7 +13,7 @@ from lookaround_cli.geometry import se3
 from lookaround_cli.geometry.camera import Intrinsics
 from lookaround_cli.io.dataset import Dataset, DatasetWriter
 from lookaround_cli.io.dataset_info import dataset_warnings, format_dataset_summary, summarize_dataset
-from lookaround_cli.io.folder_reader import FolderOptions, ingest_folder
+from lookaround_cli.io.folder import FolderOptions, ingest_folder
 
 INTR = Intrinsics(10.0, 10.0, 7.5, 5.5, 16, 12)
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 import torch
 
+from lookaround_cli.core.detections import FrameDetections
 from lookaround_cli.detection.cache import DetectionCache, load_detections, run_detection
 from lookaround_cli.detection.class_map import ClassMap
 from lookaround_cli.detection.config import InferenceConfig, compact_config
@@ -16,7 +17,6 @@ from lookaround_cli.detection.models import build_detector
 from lookaround_cli.detection.synthetic import make_synthetic_dataset
 from lookaround_cli.errors import InputError, OutputExistsError
 from lookaround_cli.io.dataset import Dataset
-from lookaround_cli.mapping.detections import FrameDetections
 
 torch.set_num_threads(1)
 
@@ -75,7 +75,7 @@ def test_cache_round_trip_reuse_and_resume(dataset):
 
 def test_other_settings_need_overwrite(dataset):
     run_detection(dataset, "k", _detector(0.05))
-    with pytest.raises(OutputExistsError, match="--overwrite"):
+    with pytest.raises(OutputExistsError, match="`overwrite=True`"):
         run_detection(dataset, "k", _detector(0.3))
     c = run_detection(dataset, "k", _detector(0.3), overwrite=True)
     assert c.frames_run == 5 and c.meta["settings"]["score_thresh"] == 0.3

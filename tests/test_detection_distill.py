@@ -120,5 +120,5 @@ def test_resume_rebuilds_the_teacher_and_from_scratch_is_refused(setup) -> None:
     a, b = read_checkpoint(root / "a" / "model.pt")["model"], read_checkpoint(root / "b" / "model.pt")["model"]
     for key in a:
         assert torch.equal(a[key], b[key]), key
-    with pytest.raises(InputError, match="needs --weights"):
+    with pytest.raises(InputError, match="needs `init_weights`"):
         train(src, root / "c", TrainConfig(epochs=1, **cfg), model_config=CFG)

@@ -7,12 +7,14 @@ import json
 import pytest
 import torch
 
+from lookaround_cli.config_override import override
 from lookaround_cli.detection.checkpoint import read_checkpoint
 from lookaround_cli.detection.config import LossConfig, compact_config
 from lookaround_cli.detection.engine import TrainConfig, train
 from lookaround_cli.detection.models import build_detector
 from lookaround_cli.detection.train_data import LabelledFrames, LabelSource, collate
 from lookaround_cli.errors import InputError, OutputExistsError
+from lookaround_cli.evaluation.train_validation import HeldOutValidation
 from lookaround_cli.detection.train_log import MetricsLog
 
 torch.set_num_threads(1)
@@ -97,10 +99,10 @@ def test_resume_reproduces_an_uninterrupted_run(setup):
 
 def test_best_val_rule(setup):
     root, ds, ckpt = setup
-    with pytest.raises(InputError, match="--val"):
+    with pytest.raises(InputError, match="`validation`"):
         train([LabelSource(ds)], root / "v0", _tiny(select="best-val"), init_weights=ckpt)
     res = train([LabelSource(ds)], root / "v", _tiny(epochs=2, select="best-val"), init_weights=ckpt,
-                val_sources=[LabelSource(ds)])
+                validation=HeldOutValidation([LabelSource(ds)]))
     vals = [h["val_map50"] for h in res.history]
     assert res.selection["rule"] == "best-val" and res.selection["epoch"] == int(max(range(2), key=lambda i: (vals[i], -i)))
     assert (root / "v" / "best.pt").is_file()
@@ -111,11 +113,11 @@ def test_config_keys_and_validation(tmp_path):
 
     p = tmp_path / "c.toml"
     p.write_text('[finetune]\noptimizer = "adamw"\nlr = 5e-4\nbrightness = 0.5\nuse-triplet = false\n')
-    cfg = TrainConfig().with_flat(load_config_file(p, "finetune"))
+    cfg = override(TrainConfig(), load_config_file(p, "finetune"))
     assert cfg.optimizer == "adamw" and cfg.lr == 5e-4 and cfg.augment.brightness == 0.5 and not cfg.losses.use_triplet
     assert cfg.losses.soft_alpha == 0.7 and cfg.momentum == 0.9 and cfg.epochs == 10 and cfg.batch_size == 16
     with pytest.raises(InputError, match="unknown option"):
-        TrainConfig().with_flat({"learning_rate": 1})
+        override(TrainConfig(), {"learning_rate": 1})
     with pytest.raises(InputError, match="optimizer"):
         TrainConfig(optimizer="adam").validate()
     with pytest.raises(InputError, match="soft_alpha"):
@@ -126,7 +128,7 @@ def test_overwrite_leaves_no_checkpoint_of_the_earlier_run(setup):
     """A run started again with ``overwrite`` must not leave the old run's best.pt beside the new one."""
     root, ds, ckpt = setup
     out = root / "redo"
-    train([LabelSource(ds)], out, _tiny(epochs=1, select="best-val"), init_weights=ckpt, val_sources=[LabelSource(ds)])
+    train([LabelSource(ds)], out, _tiny(epochs=1, select="best-val"), init_weights=ckpt, validation=HeldOutValidation([LabelSource(ds)]))
     assert (out / "best.pt").is_file()
     train([LabelSource(ds)], out, _tiny(max_steps=1), init_weights=ckpt, overwrite=True)  # select="last": no best.pt
     assert not (out / "best.pt").exists()

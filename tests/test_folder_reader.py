@@ -13,9 +13,8 @@ from scipy.spatial.transform import Rotation
 from lookaround_cli.errors import InputError
 from lookaround_cli.geometry import se3
 from lookaround_cli.io.dataset import Dataset, DatasetWriter
-from lookaround_cli.io.folder_reader import (
+from lookaround_cli.io.folder import (
     FolderOptions,
-    IngestStats,
     associate_by_stamp,
     decode_depth,
     detect_folder_layout,
@@ -25,6 +24,7 @@ from lookaround_cli.io.folder_reader import (
     read_folder_intrinsics,
     read_intrinsics_file,
 )
+from lookaround_cli.io.ingest_stats import IngestStats
 
 W, H = 16, 12
 
@@ -187,7 +187,7 @@ def test_missing_intrinsics_names_tum_calibration(tmp_path: Path) -> None:
     src = tmp_path / "rgbd_dataset_freiburg1_xyz"
     _make_tum(src)
     (src / "intrinsics.json").unlink()
-    with pytest.raises(InputError, match="freiburg1: --fx 517.3"):
+    with pytest.raises(InputError, match="freiburg1: folder.fx 517.3"):
         _ingest(src, tmp_path / "ds")
     assert not (tmp_path / "ds").exists()
 
@@ -268,7 +268,7 @@ def test_count_mismatch_raises_unless_associated(tmp_path: Path) -> None:
         _write_depth(src / "depth" / f"{i}.png", 1000)
     (src / "pose.txt").write_text("0 0 0 0 0 0 1\n0.1 0 0 0 0 0 1\n")
     opts = FolderOptions(fx=10, fy=10, cx=7.5, cy=5.5)
-    with pytest.raises(InputError, match=r"3 colour images in .*color but 2 depth images in .*depth.*--association"):
+    with pytest.raises(InputError, match=r"3 colour images in .*color but 2 depth images in .*depth.*folder\.association"):
         list(iter_folder_frames(src, opts))
     (src / "rgbd.match").write_text("depth/0.png color/0.png\ndepth/1.png color/2.png\n")
     frames = list(iter_folder_frames(src, opts))
@@ -331,7 +331,7 @@ def test_read_intrinsics_file_for_logs(tmp_path: Path) -> None:
     intr = read_intrinsics_file(tmp_path / "cam.json")
     assert (intr.width, intr.height, intr.fy) == (16, 12, 11.0)
     (tmp_path / "K.txt").write_text("10 0 7.5 0 11 5.5 0 0 1\n")
-    with pytest.raises(InputError, match="gives no image size; pass --width and --height"):
+    with pytest.raises(InputError, match="gives no image size; pass `width` and `height`"):
         read_intrinsics_file(tmp_path / "K.txt")
     assert read_intrinsics_file(tmp_path / "K.txt", 16, 12).cx == 7.5
 

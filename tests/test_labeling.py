@@ -10,13 +10,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from lookaround_cli.config_override import override
+from lookaround_cli.core.detections import FrameDetections
+from lookaround_cli.detection.sources import GroundTruth, open_source, parse_source_name
 from lookaround_cli.errors import InputError, OutputExistsError
 from lookaround_cli.io import coco as coco_io
 from lookaround_cli.io.dataset import Dataset
 from lookaround_cli.labeling import LabelConfig, load_label_config, run_label
-from lookaround_cli.labeling.sources import GroundTruth, open_source, parse_source_name
 from lookaround_cli.labeling.synthetic import DEFAULT_BOXES, write_box_dataset
-from lookaround_cli.mapping.detections import FrameDetections
 
 FRAMES = 16
 NOART = LabelConfig(artefacts=False)
@@ -169,7 +170,7 @@ def test_instance_ids_unique_across_episodes_and_coco_loads(scene_ds: Path, tmp_
 
 def test_seal_and_self_training(scene_ds: Path, tmp_path: Path) -> None:
     rec = run_label(scene_ds, "gt-noisy:2", tmp_path / "rec.json", NOART)
-    seal = run_label(scene_ds, "gt-noisy:2", tmp_path / "seal.json", NOART.updated({"method": "seal"}))
+    seal = run_label(scene_ds, "gt-noisy:2", tmp_path / "seal.json", override(NOART, {"method": "seal"}))
     ra, sa = rec.coco["annotations"], seal.coco["annotations"]
     assert len(ra) == len(sa)
     for a, b in zip(ra, sa):
@@ -177,7 +178,7 @@ def test_seal_and_self_training(scene_ds: Path, tmp_path: Path) -> None:
         assert b["class_probs"][b["category_id"]] == 1.0 and sum(b["class_probs"]) == 1.0
     assert any(max(a["class_probs"]) < 0.99 for a in ra)
     assert rec.coco["info"]["soft_targets"] and not seal.coco["info"]["soft_targets"]
-    st = run_label(scene_ds, "gt-noisy:2", tmp_path / "st.json", NOART.updated({"method": "self-training",
+    st = run_label(scene_ds, "gt-noisy:2", tmp_path / "st.json", override(NOART, {"method": "self-training",
                                                                                 "self_training_threshold": 0.6}))
     ds = Dataset(scene_ds)
     src = open_source(ds, "gt-noisy:2", None)
@@ -221,7 +222,7 @@ def test_config_file(tmp_path: Path) -> None:
         load_label_config(p)
     d = LabelConfig().to_dict()
     json.dumps(d)
-    assert LabelConfig.from_dict(d) == LabelConfig()
+    assert override(LabelConfig(), d) == LabelConfig()
     assert LabelConfig().min_area_px(240, 320) == 25.0
 
 

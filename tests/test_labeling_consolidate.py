@@ -71,3 +71,36 @@ def test_pieces_of_noisy_objects_merge_into_one_instance_each() -> None:
     np.testing.assert_allclose(merged.mean_probs[u], expect, rtol=1e-9)
     assert merged.classes[u] == int(np.argmax(expect[1:]) + 1)
     assert np.all(np.diff(merged.offsets) == merged.voxel_count)
+
+
+def _two_halves(include_background: bool, rule: str = "mean"):
+    """A map of two touching 2x2x2 blocks, each voxel seen once: block A [0.45 bg, 0.55 class 1],
+    block B [0.45 bg, 0.55 class 2]; merged, background has the highest mean (0.45 vs 0.275)."""
+    from lookaround_cli.mapping.config import MapConfig
+    from lookaround_cli.mapping.voxel_map import VoxelObservation, pack_keys, quantise_probs
+
+    cfg = MapConfig(min_instance_voxels=1, class_rule=rule, rule_includes_background=include_background)
+    vmap = SemanticVoxelMap(2, cfg)
+    ijk = np.array([(i, j, k) for i in range(4) for j in range(2) for k in range(2)], np.int64)
+    keys = pack_keys(ijk)
+    order = np.argsort(keys)
+    probs = np.where((ijk[:, 0] < 2)[:, None], [0.45, 0.55, 0.0], [0.45, 0.0, 0.55])
+    vmap.add_observation(VoxelObservation(keys[order], quantise_probs(probs[order]), np.ones(len(keys), np.int64),
+                                          probs[order].astype(np.float32)))
+    return vmap, extract_instances(vmap)
+
+
+def test_merged_class_uses_the_map_class_rule_with_background() -> None:
+    # Without background in the rule, the merge takes the best object class (the tie goes to class 1).
+    vmap, inst = _two_halves(include_background=False)
+    assert len(inst) == 2 and sorted(inst.classes.tolist()) == [1, 2]
+    merged = merge_instances(vmap, inst, np.zeros(2, np.int64), "mean")
+    assert merged.classes.tolist() == [1] and merged.voxel_count.tolist() == [16]
+    np.testing.assert_allclose(merged.mean_probs, [[0.45, 0.275, 0.275]], atol=1e-9)
+    # With it (the voxels still take their object class: 0.55 > 0.45), the merged instance is
+    # background as a whole and is no instance (it used to keep class 1, ignoring the setting).
+    vmap, inst = _two_halves(include_background=True)
+    assert sorted(inst.classes.tolist()) == [1, 2]
+    assert len(merge_instances(vmap, inst, np.zeros(2, np.int64), "mean")) == 0
+    # The "max" rule: each class's best single probability (0.55) beats background's (0.45).
+    assert merge_instances(vmap, inst, np.zeros(2, np.int64), "max").classes.tolist() == [1]

@@ -54,6 +54,22 @@ def test_label_image_rles_match_pycocotools() -> None:
         assert np.array_equal(coco_io.rle_to_mask(r), lab == i)
 
 
+def test_uint8_label_image_encodes_as_int32_one() -> None:
+    """The uint8 path (table look-up of the wanted runs) gives the int32 path's RLEs, boxes and areas."""
+    rng = np.random.default_rng(1)
+    for shape in ((37, 53), (24, 31)):  # two sizes: the cached all-background string follows the size
+        lab = rng.integers(0, 6, size=shape).astype(np.uint8)
+        lab[:, :4] = 0
+        ids = np.array([5, 1, 3, 9])  # 9 is absent
+        got = encode_label_image(lab, ids)
+        ref = encode_label_image(lab.astype(np.int32), ids)
+        assert [r["counts"] for r in got[0]] == [r["counts"] for r in ref[0]]
+        assert np.array_equal(got[1], ref[1]) and np.array_equal(got[2], ref[2])
+        assert got[0][3] == {"size": list(shape), "counts": encode_counts(np.array([lab.size]))}
+        for i, r in zip(ids, got[0]):
+            assert np.array_equal(coco_io.rle_to_mask(r), lab == i)
+
+
 def test_encode_counts_large_values() -> None:
     counts = np.array([0, 5, 100000, 3, 2**20, 7, 1])
     assert encode_counts(counts) == coco_io._encode_counts(counts.tolist())
@@ -234,8 +250,8 @@ def test_real_recording_projection_is_consistent_with_back_projection(shared_dat
     of the segments that built them."""
     import cv2
 
+    from lookaround_cli.core.detections import FrameDetections, boxes_from_masks
     from lookaround_cli.mapping.noise import depth_segments
-    from lookaround_cli.mapping.detections import FrameDetections, boxes_from_masks
 
     root = shared_data / "open3d_livingroom"
     log = root / "test_scene" / "trajectory.log"

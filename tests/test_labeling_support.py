@@ -8,12 +8,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from lookaround_cli.core.detections import FrameDetections
+from lookaround_cli.detection.sources import open_source
 from lookaround_cli.io.dataset import Dataset
 from lookaround_cli.labeling import LabelConfig, run_label
-from lookaround_cli.labeling.sources import open_source
 from lookaround_cli.labeling.support import ViewSupport
 from lookaround_cli.labeling.synthetic import write_box_dataset
-from lookaround_cli.mapping.detections import FrameDetections
 
 NOART = LabelConfig(artefacts=False)
 FAKE_FRAME = 3

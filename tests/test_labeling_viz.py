@@ -7,7 +7,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from lookaround_cli.mapping.detections import FrameDetections, boxes_from_masks
+from lookaround_cli.core.detections import FrameDetections, boxes_from_masks
 from lookaround_cli.viz.colors import class_colors, instance_colors, scalar_colors
 from lookaround_cli.viz.maps import save_occupancy_png, save_topdown_png
 from lookaround_cli.viz.overlay import save_png, side_by_side
@@ -62,3 +62,37 @@ def test_side_by_side(tmp_path: Path) -> None:
     left, right = img[-120:, :160], img[-120:, 160:]
     assert (left != 90).any(axis=2).sum() > (right != 90).any(axis=2).sum()
     assert cv2.imread(str(save_png(tmp_path / "s.png", img))).shape == img.shape
+
+
+def test_rerun_frame_classes_follow_the_written_labels(tmp_path: Path) -> None:
+    """A frame whose projection holds more instances than labels (``min_label_score`` demoted one)
+    records the labels' masks (the class image was built by position: it gave the demoted instance a
+    label's class, or failed)."""
+    from lookaround_cli.io import coco as coco_io
+    from lookaround_cli.io.dataset import Dataset
+    from lookaround_cli.labeling.artefacts import record_frame
+    from lookaround_cli.labeling.projection import FrameProjection
+    from lookaround_cli.labeling.synthetic import write_box_dataset
+
+    write_box_dataset(tmp_path / "ds", episodes=1, frames=2, width=64, height=48, seed=0)
+    ds = Dataset(tmp_path / "ds")
+    labels = np.full((48, 64), -1, np.int32)
+    labels[5:15, 5:15], labels[20:30, 30:40] = 0, 1
+    masks = [labels == 0, labels == 1]
+    proj = FrameProjection(labels, np.array([0, 1]), np.array([100, 100]),
+                           np.array([[5, 5, 10, 10], [30, 20, 10, 10]], np.float64),
+                           [coco_io.mask_to_rle(m) for m in masks])
+    anns = [{"category_id": 4, "instance_id": 8, "bbox": [30.0, 20.0, 10.0, 10.0], "segmentation": proj.rles[1]}]
+    got: dict = {}
+
+    class Recorder:
+        def log_frame(self, i, stamp_ns, intr, T, rgb, cls_img, boxes, classes, texts):
+            got.update(cls_img=cls_img, classes=classes, texts=texts)
+
+    names = ("couch", "potted plant", "bed", "toilet", "tv", "dining table")
+    record_frame(Recorder(), ds, 0, anns, names, proj)
+    assert np.array_equal(got["cls_img"], np.where(masks[1], 4, 0)) and got["texts"] == ["toilet #8"]
+    # all labels written: the label image's classes, by instance row
+    anns2 = [{**anns[0], "category_id": 2, "instance_id": 7, "segmentation": proj.rles[0]}, anns[0]]
+    record_frame(Recorder(), ds, 0, anns2, names, proj)
+    assert np.array_equal(got["cls_img"], np.where(masks[0], 2, np.where(masks[1], 4, 0)))

@@ -101,7 +101,7 @@ def test_explore_stand_in_with_a_fitted_model_uses_the_scene_view_factors(tmp_pa
     import json
 
     from lookaround_cli.policy.config import DetectorConfig
-    from lookaround_cli.policy.detectors import make_detection_source
+    from lookaround_cli.policy.detectors import make_online_detector
     from lookaround_cli.policy.interface import SensorFrame
     from lookaround_cli.sim.generator import generate_apartment
     from lookaround_cli.sim.simulator import SimConfig, Simulator
@@ -114,8 +114,8 @@ def test_explore_stand_in_with_a_fitted_model_uses_the_scene_view_factors(tmp_pa
     path = tmp_path / "noise.json"
     path.write_text(json.dumps(model.to_dict()))
     sim = Simulator(scene, SimConfig(width=160, height=120, seed=0))
-    src = make_detection_source(DetectorConfig(noise_model=str(path), min_pixels_at_640=1), scene.instance_class_lut(),
-                                len(scene.classes), sim.intrinsics, tuple(scene.classes), scene)
+    src = make_online_detector(DetectorConfig(noise_model=str(path), min_pixels_at_640=1), scene.instance_class_lut(),
+                               len(scene.classes), sim.intrinsics, tuple(scene.classes), scene)
     probe = ViewFactorProbe(scene)
     lut = scene.instance_class_lut()
     checked = 0

@@ -6,9 +6,10 @@ import math
 
 import numpy as np
 
+from lookaround_cli.core.robot import AgentState
 from lookaround_cli.geometry.camera import Intrinsics
 from lookaround_cli.mapping.occupancy import OccupancyConfig, OccupancyGrid
-from lookaround_cli.sim.agent import AgentState, base_pose, camera_mount
+from lookaround_cli.sim.agent import base_pose, camera_mount
 from lookaround_cli.sim.generator import generate_apartment
 from lookaround_cli.sim.simulator import SimConfig, Simulator
 

@@ -6,13 +6,12 @@ import math
 
 import numpy as np
 
+from lookaround_cli.core.robot import Action, wrap_angle
 from lookaround_cli.mapping.occupancy import OccupancyConfig, OccupancyGrid
 from lookaround_cli.policy.baselines import FrontierGoals, RandomGoals, make_goal_picker
 from lookaround_cli.policy.planner import PlanStatus, Planner, PlannerConfig
-from lookaround_cli.sim.agent import Action, wrap_angle
-from lookaround_cli.sim.driver import GoalDriver
 from lookaround_cli.sim.generator import generate_apartment
-from lookaround_cli.sim.simulator import SimConfig, Simulator
+from lookaround_cli.sim.simulator import SimConfig
 
 
 def _room_grid(gap: bool = True) -> OccupancyGrid:
@@ -103,18 +102,68 @@ def test_goal_pickers():
 
 
 def test_frontier_driver_explores_a_scene():
+    from lookaround_cli.policy.config import ExplorerConfig
+    from lookaround_cli.policy.explorer import Explorer
+    from lookaround_cli.policy.goals import PickerGoals
+    from lookaround_cli.policy.interface import SimBackend
+    from lookaround_cli.policy.record import drive_per_step
+
     scene = generate_apartment(1, "plain")
-    sim = Simulator(scene, SimConfig(width=128, height=96, noise=False, seed=1))
-    drv = GoalDriver(make_goal_picker("frontier"), sim.intrinsics, rng=np.random.default_rng(0))
-    obs = sim.reset()
-    drv.reset(sim.state)
-    start = sim.state.xy
-    far = 0.0
-    for _ in range(80):
-        drv.observe(obs.depth, obs.T_world_cam, sim.state)
-        before = sim.state
-        obs, move = sim.step(drv.act(before))
-        drv.report(move, before)
-        far = max(far, float(np.linalg.norm(sim.state.xy - start)))
-    assert drv.grid.explored_area_m2() > 10.0
-    assert far > 1.5 and len(drv.goals) >= 2
+    backend = SimBackend(scene, SimConfig(width=128, height=96, noise=False, seed=1))
+    ex = Explorer(backend, None, ExplorerConfig(episode_steps=80, replan_every=1), len(scene.classes))
+    start = ex.reset().state.xy
+    run = drive_per_step(ex, PickerGoals(make_goal_picker("frontier")), np.random.default_rng(0))
+    assert ex.steps == 80 and ex.map is not None
+    far = max(float(np.linalg.norm(np.array(p[:2]) - start)) for p in ex.map.trajectory)
+    assert ex.map.grid.explored_area_m2() > 10.0
+    assert far > 1.5 and len(run.goals) >= 2
+    assert len(ex.map.voxels) == 0  # no detector: occupancy only
+
+
+class _CountingGoals:
+    """A goal source that answers ``goal_of(pose)`` and counts its calls."""
+
+    name = "counting"
+
+    def __init__(self, goal_of) -> None:
+        self.goal_of, self.calls = goal_of, 0
+
+    def reset(self) -> None:
+        self.calls = 0
+
+    def choose(self, m, pose, rng):
+        self.calls += 1
+        return self.goal_of(pose)
+
+
+def _turning_run(goal_of, steps: int = 6):
+    from lookaround_cli.policy.config import ExplorerConfig
+    from lookaround_cli.policy.explorer import Explorer
+    from lookaround_cli.policy.interface import SimBackend
+    from lookaround_cli.policy.record import drive_per_step
+
+    scene = generate_apartment(1, "plain")
+    ex = Explorer(SimBackend(scene, SimConfig(width=48, height=36, noise=False, seed=1)), None,
+                  ExplorerConfig(episode_steps=steps, goal_interval=4, replan_every=1), len(scene.classes))
+    yaw0 = ex.reset().state.yaw
+    src = _CountingGoals(goal_of)
+    run = drive_per_step(ex, src, np.random.default_rng(0))
+    assert ex.map is not None and ex.steps == steps
+    # Nothing to drive to: the robot turned left in place at every step.
+    xy = np.array([p[:2] for p in ex.map.trajectory])
+    assert np.allclose(xy, xy[0])
+    assert math.isclose(wrap_angle(ex.state.yaw - yaw0 - steps * math.radians(30.0)), 0.0, abs_tol=1e-9)
+    return src.calls, run
+
+
+def test_per_step_schedule_repicks_when_no_goal():
+    # Each step: a goal is due (none held), the source has none, one more try, then a turn.
+    calls, run = _turning_run(lambda pose: None)
+    assert calls == 2 * 6 and run.goals == [] and run.collisions == 0
+
+
+def test_per_step_schedule_repicks_up_to_three_times_when_reached():
+    # The goal is always where the robot stands (reached at once): the first step picks one goal
+    # and three more, every later step keeps the held goal (it is not due yet) and tries three more.
+    calls, run = _turning_run(lambda pose: np.array(pose[:2], float))
+    assert calls == 4 + 3 * 5 and len(run.goals) == calls

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
+from lookaround_cli.core.robot import AgentState
 from lookaround_cli.policy.baselines import FrontierGoals
 from lookaround_cli.policy.config import ExplorerConfig, ObservationConfig, RewardConfig, SensorConfig
 from lookaround_cli.policy.detectors import ViewCache
 from lookaround_cli.policy.env import ExploreEnv, make_sim_explorer
 from lookaround_cli.policy.observation import CHANNELS, ObservationBuilder
 from lookaround_cli.policy.scenes import SceneRef, parse_scenes
-from lookaround_cli.sim.agent import AgentState
 
 SENSOR = SensorConfig(width=64, height=48, seed=3)
 SMALL = ExplorerConfig(goal_interval=10, episode_steps=30, observation=ObservationConfig(size=64, cell_m=0.3))

@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from lookaround_cli.policy.checkpoint import build_policy, load_policy
-from lookaround_cli.policy.config import ExplorerConfig, ObservationConfig, PPOConfig, SensorConfig, TrainConfig
+from lookaround_cli.policy.config import ExplorerConfig, ObservationConfig, PPOConfig, SensorConfig, PPOTrainConfig
 from lookaround_cli.policy.env import ExploreEnv
 from lookaround_cli.policy.scenes import parse_scenes
 from lookaround_cli.policy.training import policy_kwargs_for, read_log, restore_rng, train
@@ -40,7 +40,7 @@ def _mean_goal_m(kwargs: dict, seed: int, obs: np.ndarray) -> np.ndarray:
 
 
 def test_fresh_policy_mean_goals_are_spread_not_on_the_robot(observations):
-    new = [_mean_goal_m(policy_kwargs_for(TrainConfig()), s, observations) for s in range(3)]
+    new = [_mean_goal_m(policy_kwargs_for(PPOTrainConfig()), s, observations) for s in range(3)]
     old = [_mean_goal_m({"log_std_init": -1.0}, s, observations) for s in range(3)]
     # the cause: the soft-argmax of a flat goal map is the robot's own cell, whatever the maps show
     assert max(np.median(np.linalg.norm(g, axis=1)) for g in old) < 1.0
@@ -56,8 +56,8 @@ def test_old_policy_files_keep_their_network():
     assert "features_extractor_kwargs" not in pol.meta["policy_kwargs"]
 
 
-def _cfg(steps: int) -> TrainConfig:
-    return TrainConfig(steps=steps, checkpoint_every=40,
+def _cfg(steps: int) -> PPOTrainConfig:
+    return PPOTrainConfig(steps=steps, checkpoint_every=40,
                        explorer=ExplorerConfig(goal_interval=8, episode_steps=24, observation=ObservationConfig(size=48, cell_m=0.4)),
                        ppo=PPOConfig(n_steps=4, batch_size=4, n_epochs=1, learning_rate=3e-4),
                        sensor=SensorConfig(width=48, height=36))

@@ -99,7 +99,7 @@ def test_paper_reward_stays_the_default_and_selectable():
 
 
 def test_online_map_threshold_is_the_labellers_and_drops_weak_detections():
-    from lookaround_cli.mapping.detections import FrameDetections
+    from lookaround_cli.core.detections import FrameDetections
     from lookaround_cli.policy.env import make_sim_explorer
     from lookaround_cli.policy.scenes import parse_scenes
 
@@ -129,7 +129,7 @@ def test_online_map_threshold_is_the_labellers_and_drops_weak_detections():
                                detector=Fixed(s))
         ex.detector = Fixed(s)  # make_sim_explorer builds its own for gt-noisy configs
         ex.reset(seed=0)
-        from lookaround_cli.sim.agent import Action
+        from lookaround_cli.core.robot import Action
 
         for _ in range(11):  # look around in place: every view goes through the explorer's detection path
             ex._ingest(ex.backend.step(Action.TURN_LEFT))

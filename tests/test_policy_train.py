@@ -11,7 +11,7 @@ import torch
 
 from lookaround_cli.errors import InputError, OutputExistsError
 from lookaround_cli.policy.checkpoint import load_policy
-from lookaround_cli.policy.config import ExplorerConfig, ObservationConfig, PPOConfig, SensorConfig, TrainConfig
+from lookaround_cli.policy.config import ExplorerConfig, ObservationConfig, PPOConfig, SensorConfig, PPOTrainConfig
 from lookaround_cli.policy.goals import LearnedGoals
 from lookaround_cli.policy.network import GoalMapExtractor, GoalMapPolicy
 from lookaround_cli.policy.scenes import parse_scenes
@@ -20,8 +20,8 @@ from lookaround_cli.policy.training import read_log, train
 torch.set_num_threads(1)
 
 
-def _cfg(steps: int) -> TrainConfig:
-    return TrainConfig(steps=steps, checkpoint_every=40,
+def _cfg(steps: int) -> PPOTrainConfig:
+    return PPOTrainConfig(steps=steps, checkpoint_every=40,
                        explorer=ExplorerConfig(goal_interval=8, episode_steps=24, observation=ObservationConfig(size=48, cell_m=0.4)),
                        ppo=PPOConfig(n_steps=4, batch_size=4, n_epochs=1, learning_rate=3e-4),
                        sensor=SensorConfig(width=48, height=36))

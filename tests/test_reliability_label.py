@@ -88,7 +88,7 @@ def test_label_on_a_y_up_dataset_matches_the_z_up_one(sim_ds, tmp_path, capsys):
 
 
 def test_up_axis_of_real_folders_and_refusal(shared_data):
-    from lookaround_cli.io.folder_reader import FolderOptions, scan_folder
+    from lookaround_cli.io.folder import FolderOptions, scan_folder
 
     # slambook2's poses are in its first camera's frame (y down): up is -y
     scan = scan_folder(shared_data / "slambook2_rgbd", FolderOptions(fx=518, fy=519, cx=325.5, cy=253.5))

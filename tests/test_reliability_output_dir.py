@@ -158,7 +158,7 @@ def test_rule_itself(tmp_path):
     run_dir.mkdir()
     (run_dir / "config.json").write_text(json.dumps({"train": {}, "model_config": {}}))
     assert output_kind(run_dir) == "finetune"
-    with pytest.raises(OutputExistsError, match="pass --overwrite"):
+    with pytest.raises(OutputExistsError, match="pass `overwrite=True`"):
         prepare_output_dir(run_dir, False, ("finetune",))
     assert prepare_output_dir(run_dir, True, ("finetune",)) == run_dir
 

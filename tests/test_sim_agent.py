@@ -8,8 +8,9 @@ import numpy as np
 import open3d as o3d
 import pytest
 
+from lookaround_cli.core.robot import Action, AgentState
 from lookaround_cli.errors import InputError
-from lookaround_cli.sim.agent import Action, Agent, AgentConfig, AgentState, base_pose, camera_mount
+from lookaround_cli.sim.agent import Agent, AgentConfig, base_pose, camera_mount
 from lookaround_cli.sim.generator import generate_apartment
 from lookaround_cli.sim.simulator import SimConfig, Simulator
 

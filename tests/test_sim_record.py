@@ -11,7 +11,8 @@ import pytest
 from lookaround_cli.io.coco import load_coco, rle_to_mask
 from lookaround_cli.io.dataset import Dataset
 from lookaround_cli.sim.generator import GeneratorConfig, generate_apartment
-from lookaround_cli.sim.recorder import RecordConfig, min_area_for, record, write_testset
+from lookaround_cli.policy.record import record
+from lookaround_cli.sim.recorder import RecordConfig, min_area_for, write_testset
 from lookaround_cli.sim.simulator import SimConfig
 
 

@@ -9,8 +9,8 @@ import cv2
 import numpy as np
 import pytest
 
+from lookaround_cli.core.robot import Action
 from lookaround_cli.geometry.camera import Intrinsics
-from lookaround_cli.sim.agent import Action
 from lookaround_cli.sim.generator import generate_apartment
 from lookaround_cli.sim.materials import Material, linear_to_srgb_lut
 from lookaround_cli.sim.mesh import MeshBuilder, box

@@ -83,3 +83,26 @@ def test_quaternion_conversion_matches_scipy_for_unnormalised_input():
         from_quat_trans([0, 0, 0, 0], [0, 0, 0])
     with pytest.raises(ValueError):
         from_quat_trans([np.nan, 0, 0, 1], [0, 0, 0])
+
+
+def test_lookup_slerp_matches_scipy_for_small_large_and_half_turn_rotations():
+    """The plain-float slerp of a dynamic edge gives scipy's ``Slerp`` rotation to 1e-12."""
+    from scipy.spatial.transform import Slerp
+
+    rng = np.random.default_rng(3)
+    starts = Rotation.random(300, random_state=4)
+    scales = rng.choice([1e-9, 1e-4, 0.05, 1.0, 3.0, np.pi - 1e-7], size=300)
+    axes = rng.normal(size=(300, 3))
+    rel = Rotation.from_rotvec(axes / np.linalg.norm(axes, axis=1, keepdims=True) * scales[:, None])
+    for k in range(300):
+        R = np.stack([starts[k].as_matrix(), (starts[k] * rel[k]).as_matrix()])
+        tf = TfTree()
+        tf.add("odom", "base", make_transform(R[0], np.array([0.0, 1.0, 2.0])), 10 * S, static=False)
+        tf.add("odom", "base", make_transform(R[1], np.array([1.0, 3.0, 2.0])), 11 * S, static=False)
+        a = float(rng.random())
+        T = tf.lookup("odom", "base", 10 * S + int(a * S))
+        a = int(a * S) / S
+        expected = Slerp([0.0, 1.0], Rotation.from_matrix(R))([a]).as_matrix()[0]
+        np.testing.assert_allclose(T[:3, :3], expected, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(T[:3, 3], [a, 1 + 2 * a, 2.0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(T[:3, :3] @ T[:3, :3].T, np.eye(3), rtol=0, atol=1e-12)

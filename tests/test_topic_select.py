@@ -55,7 +55,7 @@ def test_azure_kinect_and_zed_naming():
 def test_ambiguous_colour_is_refused_with_candidates():
     topics = [T("/cam_a/color/image_raw", KIND_IMAGE, "rgb8"), T("/cam_b/color/image_raw", KIND_IMAGE, "rgb8"),
               T("/cam_a/aligned_depth_to_color/image_raw", KIND_IMAGE, "16UC1"), *TF]
-    with pytest.raises(InputError, match=r"cam_a/color/image_raw, /cam_b/color/image_raw.*--rgb-topic"):
+    with pytest.raises(InputError, match=r"cam_a/color/image_raw, /cam_b/color/image_raw.*topics\.rgb"):
         choose_topics(topics)
     c = choose_topics(topics, TopicOverrides(rgb="/cam_b/color/image_raw"))
     assert c.rgb == "/cam_b/color/image_raw"

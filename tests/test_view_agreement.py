@@ -11,10 +11,10 @@ import pytest
 
 from lookaround_cli.evaluation.view_agreement import (AgreementConfig, Views, analyse_views, match_by_iou, mask_iou,
                                                       measure_view_agreement, object_statistics, write_agreement_report)
+from lookaround_cli.core.detections import FrameDetections, boxes_from_masks
 from lookaround_cli.geometry.camera import Intrinsics
 from lookaround_cli.io import coco as coco_io
 from lookaround_cli.io.dataset import DatasetWriter
-from lookaround_cli.mapping.detections import FrameDetections, boxes_from_masks
 
 H, W = 30, 40
 CLASSES = ("a", "b", "c")
@@ -276,7 +276,7 @@ def test_sim_view_factors_on_known_geometry():
 # ----------------------------------------------------------------------------- the label-free score
 def test_map_consistency_known_numbers(constructed):
     """The ground truth read as map labels (instance ids, consensus classes): the numbers follow from DETS."""
-    from lookaround_cli.evaluation.map_consistency import ConsistencyConfig, measure_map_consistency
+    from lookaround_cli.labeling.map_consistency import ConsistencyConfig, measure_map_consistency
 
     ds, src = constructed
     labels = json.loads(ds.annotation_path("ground_truth").read_text())
@@ -374,7 +374,8 @@ def test_rank_benchmark_statistics():
 def test_recorder_writes_view_factors(tmp_path):
     """`sim record` puts the view factors on every ground-truth annotation."""
     from lookaround_cli.bundled import find_bundled
-    from lookaround_cli.sim.recorder import RecordConfig, record
+    from lookaround_cli.policy.record import record
+    from lookaround_cli.sim.recorder import RecordConfig
     from lookaround_cli.sim.scene import Scene
     from lookaround_cli.sim.simulator import SimConfig
 

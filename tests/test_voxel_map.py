@@ -2,15 +2,16 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import cv2
 import numpy as np
 import pytest
 
+from lookaround_cli.core.detections import FrameDetections, boxes_from_masks
 from lookaround_cli.geometry.camera import Intrinsics
 from lookaround_cli.mapping.config import MapConfig
-from lookaround_cli.mapping.detections import FrameDetections, boxes_from_masks
 from lookaround_cli.mapping.noise import BoxScene, ViewDependentNoise, depth_segments, detections_from_instances, look_at
 from lookaround_cli.mapping.voxel_map import (SemanticVoxelMap, VoxelObservation, classify_voxels, mask_points,
                                               observe_frame, pack_keys, unpack_keys, voxel_centres, world_points)
@@ -52,7 +53,7 @@ def test_voxels_match_hand_back_projection() -> None:
     depth = np.full((4, 4), 1.0, np.float32)
     T = np.eye(4)
     T[:3, 3] = [0.01, 0.02, 0.03]
-    vmap = SemanticVoxelMap(2, NO_FILTER.with_(voxel_size=0.1))
+    vmap = SemanticVoxelMap(2, replace(NO_FILTER, voxel_size=0.1))
     vmap.add_frame(depth, intr, T, _one_det(np.ones((4, 4), bool), [0.2, 0.7, 0.1]))
     # Hand: x = (u - 1.5) / 2, y = (v - 1.5) / 2, z = 1, plus the translation; floor(p / 0.1).
     u = np.arange(4)
@@ -70,7 +71,7 @@ def test_point_weighting_counts_pixels() -> None:
     intr = Intrinsics(2.0, 2.0, 1.5, 1.5, 4, 4)
     depth = np.full((4, 4), 1.0, np.float32)
     dets = _one_det(np.ones((4, 4), bool), [0.0, 1.0, 0.0])
-    vmap = SemanticVoxelMap(2, NO_FILTER.with_(voxel_size=10.0, weighting="point"))
+    vmap = SemanticVoxelMap(2, replace(NO_FILTER, voxel_size=10.0, weighting="point"))
     T = np.eye(4)
     T[:3, 3] = 5.0
     vmap.add_frame(depth, intr, T, dets)
@@ -267,3 +268,15 @@ def test_boxes_from_masks() -> None:
     m = np.zeros((2, 5, 6), bool)
     m[0, 1:3, 2:5] = True
     np.testing.assert_array_equal(boxes_from_masks(m), [[2, 1, 5, 3], [0, 0, 0, 0]])
+
+
+def test_outer_sum_equals_broadcast_add_bitwise() -> None:
+    from lookaround_cli.mapping.voxel_map import outer_sum
+
+    rng = np.random.default_rng(5)
+    row = (rng.standard_normal(641) * 37).astype(np.float32)
+    col = (rng.standard_normal(479) * 11).astype(np.float32)
+    out = np.full((479, 641), np.nan, np.float32)
+    assert outer_sum(row, col, out) is out
+    ref = np.add(row[None, :], col[:, None])
+    assert ref.dtype == np.float32 and np.array_equal(out.view(np.int32), ref.view(np.int32))

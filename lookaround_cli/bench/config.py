@@ -15,14 +15,17 @@ from pathlib import Path
 from typing import Any
 
 from lookaround_cli.bundled import find_bundled
-from lookaround_cli.config_file import apply_to_dataclass, load_config_file
+from lookaround_cli.config_file import load_config_file
+from lookaround_cli.config_override import override
 from lookaround_cli.errors import InputError
+from lookaround_cli.labeling.methods.registry import get_method
 
 #: Perception methods (columns), in the paper's order.
 COLUMNS = ("self-training", "seal", "reconciliation", "ground-truth")
-#: Which losses each column fine-tunes with: (soft targets, triplet).
-COLUMN_LOSSES = {"self-training": (False, False), "seal": (False, False), "reconciliation": (True, True),
-                 "ground-truth": (False, False)}
+#: Which losses each column fine-tunes with: (soft targets, triplet); a method column's are its
+#: method's (:class:`lookaround_cli.labeling.methods.FinetuneLosses`), ground truth has neither.
+COLUMN_LOSSES = {**{c: (get_method(c).losses.soft_targets, get_method(c).losses.triplet) for c in COLUMNS
+                    if c != "ground-truth"}, "ground-truth": (False, False)}
 #: The row name that stands for "the best baseline row" in ``key_rows``.
 BEST_BASELINE = "best-baseline"
 
@@ -204,7 +207,7 @@ def _rows_from(values: Any) -> tuple[RowSpec, ...]:
             v = {"name": v, "policy": v, "baseline": v in BASELINE_POLICIES, "stochastic": v.split(":")[0] == "untrained"}
         if not isinstance(v, dict) or "name" not in v or "policy" not in v:
             raise InputError(f"table1 rows: each row needs a name and a policy, got {v!r}")
-        out.append(apply_to_dataclass(RowSpec(str(v["name"]), str(v["policy"])), {k: x for k, x in v.items()}, "table1 row"))
+        out.append(override(RowSpec(str(v["name"]), str(v["policy"])), v, "table1 row"))
     return tuple(out)
 
 
@@ -299,7 +302,7 @@ def load_table1_config(path: Path | str | None, base: Table1Config = Table1Confi
         if k in values:
             v = values[k]
             values[k] = tuple(v) if isinstance(v, (list, tuple)) else (v,)
-    cfg = apply_to_dataclass(base, values, f"{path or 'table1'}").resolved()
+    cfg = override(base, values, f"{path or 'table1'}").resolved()
     cfg.validate()
     return cfg
 

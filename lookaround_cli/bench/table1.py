@@ -29,7 +29,7 @@ from contextlib import nullcontext
 from dataclasses import dataclass
 from multiprocessing import get_context
 from pathlib import Path
-from typing import Any, cast
+from typing import Any
 
 from lookaround_cli import __version__
 from lookaround_cli.bench.config import BEST_BASELINE, COLUMN_LOSSES, Table1Config, config_to_dict
@@ -157,10 +157,11 @@ class Table1Run:
     # ------------------------------------------------------------------ stages
     def label_config(self, method: str) -> Any:
         """The resolved :class:`LabelConfig` of one perception column."""
-        from lookaround_cli.labeling.config import LabelConfig, Method
+        from lookaround_cli.config_override import override
+        from lookaround_cli.labeling.config import LabelConfig
 
-        # updated() merges a nested ``map`` table into the MapConfig (a plain replace would leave a dict)
-        return LabelConfig(method=cast(Method, method)).updated(dict(self.cfg.label), "table1 label")
+        # override() merges a nested ``map`` table into the MapConfig (a plain replace would leave a dict)
+        return override(LabelConfig(method=method), dict(self.cfg.label), "table1 label")
 
     def config_doc(self) -> dict[str, Any]:
         """What ``config.json`` records: the run's config and the resolved label config of each
@@ -177,7 +178,7 @@ class Table1Run:
             from lookaround_cli.io.output_dir import output_kind
 
             if output_kind(self.out) != "table1":
-                raise InputError(f"{self.out}: exists and is not a table1 output folder (no table1 config.json); choose another --out")
+                raise InputError(f"{self.out}: exists and is not a table1 output folder (no table1 config.json); choose another `out`")
             old = json.loads(cfg_path.read_text())
             added = _added(old, doc)
             if added is not None and any(added.values()):
@@ -185,8 +186,8 @@ class Table1Run:
                          + f" to the run in {self.out}")
             elif not same_run(old, doc):
                 if not overwrite:
-                    raise InputError(f"{self.out}: holds a table1 run with another config; pass --overwrite to "
-                                     "start again, or another --out")
+                    raise InputError(f"{self.out}: holds a table1 run with another config; pass `overwrite=True` to "
+                                     "start again, or another `out`")
                 shutil.rmtree(self.out)
             else:
                 self.log(f"resuming the run in {self.out}")
@@ -347,6 +348,7 @@ def run_cell(args: dict[str, Any]) -> dict[str, Any]:
 
     Writes ``result.json`` last, so a finished cell is skipped on resume.
     """
+    from lookaround_cli.config_override import override
     from lookaround_cli.detection.engine import TrainConfig, train
     from lookaround_cli.detection.train_data import LabelSource
 
@@ -355,7 +357,7 @@ def run_cell(args: dict[str, Any]) -> dict[str, Any]:
     if done.is_file():
         return json.loads(done.read_text())
     t0 = time.time()
-    cfg = TrainConfig().with_flat(dict(args["finetune"]), "table1 finetune")
+    cfg = override(TrainConfig(), dict(args["finetune"]), "table1 finetune")
     srcs = [LabelSource(Path(d), None if lab is None else Path(lab)) for d, lab in args["sources"]]
     res = train(srcs, out / "finetune", cfg, init_weights=args["weights"], overwrite=True)
     t_train = time.time() - t0

@@ -18,6 +18,7 @@ import typer.core
 from rich.text import Text
 
 from lookaround_cli import __version__
+from lookaround_cli.cli.flags import command_of, to_flags
 from lookaround_cli.cli.progress import make_console
 from lookaround_cli.errors import LookaroundError
 
@@ -117,15 +118,17 @@ def main(argv: list[str] | None = None) -> int:
 
     _register()
     _state["interrupt"] = None
-    debug = "--debug" in (argv if argv is not None else sys.argv[1:])
+    args = argv if argv is not None else sys.argv[1:]
+    debug = "--debug" in args
     try:
         rv = app(args=argv, standalone_mode=False, prog_name="lookaround")
     except LookaroundError as e:
         if debug:
             err_console.print_exception()
         # Text, not markup: messages quote things like 'lookaround[viz]' that rich would eat. One line,
-        # even when a message quotes a library's multi-line text.
-        msg = str(e) if "\n" not in str(e) else " ".join(str(e).split())
+        # even when a message quotes a library's multi-line text. Library messages name config keys;
+        # the user of a command reads its flags.
+        msg = to_flags(str(e) if "\n" not in str(e) else " ".join(str(e).split()), command_of(args))
         err_console.print(Text.assemble(("error: ", "bold red"), msg), highlight=False, soft_wrap=True)
         return e.exit_code
     except typer.Exit as e:

@@ -19,9 +19,9 @@ def run_consistency(dataset: Optional[Path], detections: Optional[str], weights:
         InputError: missing --dataset, or not exactly one of --detections / --weights.
     """
     from lookaround_cli.cli.detect_cmd import rate_progress
-    from lookaround_cli.evaluation.map_consistency import ConsistencyConfig, measure_map_consistency, write_consistency_report
     from lookaround_cli.evaluation.view_agreement import check_report_dir
     from lookaround_cli.io.dataset import Dataset
+    from lookaround_cli.labeling.map_consistency import ConsistencyConfig, measure_map_consistency, write_consistency_report
 
     if dataset is None:
         raise InputError("--consistency needs --dataset DIR (the frames whose map instances are scored)")

@@ -33,16 +33,15 @@ def _command() -> str:
 
 def _explorer_config(goal_interval: int, episode_steps: int, reward: str, detector: str, cache: bool,
                      replan_every: int, config_file: Optional[Path]):
-    from lookaround_cli.config_file import apply_to_dataclass, load_config_file
+    from lookaround_cli.config_file import load_config_file
+    from lookaround_cli.config_override import override
     from lookaround_cli.policy.config import DetectorConfig, ExplorerConfig, ObservationConfig, RewardConfig
 
-    extra = load_config_file(config_file, "explore")
-    det = apply_to_dataclass(DetectorConfig(spec=detector, cache=cache), extra.pop("detector", {}), "[explore.detector]")
-    rew = apply_to_dataclass(RewardConfig(kind=reward), extra.pop("reward", {}), "[explore.reward]")
-    obs = apply_to_dataclass(ObservationConfig(), extra.pop("observation", {}), "[explore.observation]")
     base = ExplorerConfig(goal_interval=goal_interval, episode_steps=episode_steps, replan_every=replan_every,
-                          reward=rew, observation=obs, detector=det)
-    return apply_to_dataclass(base, extra, "[explore]")
+                          reward=RewardConfig(kind=reward), observation=ObservationConfig(),
+                          detector=DetectorConfig(spec=detector, cache=cache))
+    # nested [explore.detector] / [explore.reward] / [explore.observation] tables merge into these
+    return override(base, load_config_file(config_file, "explore"), str(config_file or "[explore]"))
 
 
 def _not_input(out: Path, *inputs) -> None:
@@ -104,7 +103,7 @@ def train_cmd(
     overwrite: bool = typer.Option(False, help="Replace an existing run folder."),
 ) -> None:
     """Train a goal policy with PPO (one step = one goal; reward summed over its steps)."""
-    from lookaround_cli.policy.config import PPOConfig, SensorConfig, TrainConfig
+    from lookaround_cli.policy.config import PPOConfig, SensorConfig, PPOTrainConfig
     from lookaround_cli.policy.scenes import parse_scenes
     from lookaround_cli.policy.training import train
 
@@ -113,7 +112,7 @@ def train_cmd(
     ex = _explorer_config(goal_interval, episode_steps, reward, detector, not no_cache, replan_every, config)
     ppo = PPOConfig(learning_rate=lr, gamma=gamma, ent_coef=ent_coef, vf_coef=vf_coef, n_steps=n_steps,
                     batch_size=batch_size, n_epochs=epochs, normalize_reward=not no_reward_norm)
-    cfg = TrainConfig(steps=steps, envs=envs, vec=vec, checkpoint_every=checkpoint_every, seed=seed, threads=threads,
+    cfg = PPOTrainConfig(steps=steps, envs=envs, vec=vec, checkpoint_every=checkpoint_every, seed=seed, threads=threads,
                       ppo=ppo, explorer=ex, sensor=SensorConfig(width=width, height=height, seed=seed))
     with progress_bar("train", unit="steps") as update:
         r = train(refs, out, cfg, resume=resume, overwrite=overwrite, progress=update,

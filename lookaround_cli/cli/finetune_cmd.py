@@ -48,7 +48,7 @@ def finetune(
     momentum: Optional[float] = typer.Option(None, "--momentum", help="SGD momentum (paper: 0.9)."),
     weight_decay: Optional[float] = typer.Option(None, "--weight-decay", help="Weight decay (paper: 1e-5)."),
     schedule: Optional[str] = typer.Option(None, "--schedule", help="constant (paper) or cosine."),
-    warmup_steps: Optional[int] = typer.Option(None, "--warmup-steps", help="Linear warm-up steps."),
+    warmup_steps: Optional[int] = typer.Option(None, "--warmup-steps", help="Linear warm-up steps (default 0)."),
     grad_clip: Optional[float] = typer.Option(None, "--grad-clip", help="Max gradient norm."),
     no_soft: bool = typer.Option(False, "--no-soft", help="Hard labels only (no soft-target term)."),
     no_triplet: bool = typer.Option(False, "--no-triplet", help="No triplet loss."),
@@ -59,14 +59,14 @@ def finetune(
                                                help="Background anchors/proposals this much inside a crowd (ignore) box are left out of the losses (0.5).", show_default=False),
     no_ignore: bool = typer.Option(False, "--no-ignore-regions", help="Train crowd (ignore) boxes as background, like the paper's recipe."),
     distill: Optional[float] = typer.Option(None, "--distill", min=0.0,
-                                            help="Weight of the KL term keeping background proposals close to the starting detector (0 = off, the paper's recipe; Table I: 1.0).", show_default=False),
+                                            help="Weight of the KL term keeping background proposals close to the starting detector (default 0 = off, the paper's recipe; Table I: 1.0).", show_default=False),
     no_augment: bool = typer.Option(False, "--no-augment", help="No colour jitter / flips."),
     no_group_views: bool = typer.Option(False, "--no-group-views", help="Plain shuffled batches (no multi-view grouping)."),
     skip_unlabelled: bool = typer.Option(False, "--skip-unlabelled", help="Leave out images without labels (for pseudo-labels: there they are mostly missed objects)."),
     train_bn: bool = typer.Option(False, "--train-bn", help="Keep a checkpoint's BatchNorm trainable (default: frozen)."),
-    seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (runs are deterministic given it)."),
+    seed: Optional[int] = typer.Option(None, "--seed", help="Random seed (default 0; runs are deterministic given it)."),
     workers: Optional[int] = typer.Option(None, "--workers", help="DataLoader worker processes (2)."),
-    device: Optional[str] = typer.Option(None, "--device", help="auto, cpu, cuda."),
+    device: Optional[str] = typer.Option(None, "--device", help="auto (default), cpu, cuda."),
     precision: Optional[str] = typer.Option(None, "--precision", help="fp32 (default) or bf16 autocast."),
     threads: Optional[int] = typer.Option(None, "--threads", help="CPU threads for torch (default: all cores; 1 is faster on a busy shared machine)."),
     select: Optional[str] = typer.Option(None, "--select", help="Which checkpoint becomes model.pt: last (default) or best-val."),
@@ -82,9 +82,11 @@ def finetune(
     Several GPUs: the same arguments under [bold]torchrun --nproc_per_node=N -m lookaround_cli finetune ...[/] (DDP).
     """
     from lookaround_cli.config_file import load_config_file
+    from lookaround_cli.config_override import override
     from lookaround_cli.detection.config import default_config
     from lookaround_cli.detection.engine import TrainConfig, train
     from lookaround_cli.detection.train_data import LabelSource
+    from lookaround_cli.evaluation.train_validation import HeldOutValidation
 
     values: dict[str, Any] = load_config_file(config, "finetune")
     flags = {"epochs": epochs, "batch_size": batch_size, "micro_batch": micro_batch, "optimizer": optimizer, "lr": lr, "momentum": momentum,
@@ -113,7 +115,7 @@ def finetune(
         values["distill_weight"] = distill
     if train_bn:
         values["freeze_bn"] = False
-    cfg = TrainConfig().with_flat(values, str(config) if config else "options")
+    cfg = override(TrainConfig(), values, str(config) if config else "options")
     task = split_names(classes)
     size: dict[str, Any] = {k: v for k, v in (("min_size", min_size), ("max_size", max_size)) if v is not None}
     model_config = None
@@ -124,6 +126,7 @@ def finetune(
     srcs = [LabelSource.parse(s) for s in sources]
     vals = [LabelSource.parse(s) for s in (val or [])]
     _check_out(out, overwrite, srcs + vals, [weights, config])
+    validation = HeldOutValidation(vals, cfg.val_max_images) if vals else None
 
     def interrupted() -> str:
         if (out / "last.pt").is_file():
@@ -152,7 +155,7 @@ def finetune(
             v = f", val mAP@50 {100 * rec['val_map50']:.2f}" if rec.get("val_map50") is not None else ""
             console.print(f"epoch {rec['epoch'] + 1}: loss {rec.get('loss_total', float('nan')):.4f}{v}")
 
-        res = train(srcs, out, cfg, init_weights=weights, model_config=model_config, val_sources=vals or None,
+        res = train(srcs, out, cfg, init_weights=weights, model_config=model_config, validation=validation,
                     class_names=task, arch=arch if weights is not None else None, resume=resume, overwrite=overwrite,
                     on_step=on_step, on_epoch=on_epoch, on_start=on_start)
     sel = res.selection

@@ -65,6 +65,9 @@ def info(
         if starts:
             console.print(f"duration {(max(ends) - min(starts)) * 1e-9:.2f} s, {sum(t.count for t in topics)} messages")
         if problem:
-            console.print(f"[yellow]ingest could not choose automatically:[/] {problem}")
+            from lookaround_cli.cli.flags import to_flags
+
+            # the problem names config keys; the user gives them as `ingest` flags
+            console.print(f"[yellow]ingest could not choose automatically:[/] {to_flags(problem, 'ingest')}")
         elif choice is not None:
             console.print("ingest would use: " + "; ".join(choice.notes))

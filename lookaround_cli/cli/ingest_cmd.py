@@ -10,10 +10,12 @@ from rich.table import Table
 
 from lookaround_cli.cli.app import app, on_interrupt
 from lookaround_cli.cli.progress import console, progress_bar
-from lookaround_cli.config_file import apply_to_dataclass, load_config_file
+from lookaround_cli.config_file import load_config_file
+from lookaround_cli.config_override import override
 from lookaround_cli.errors import InputError
 from lookaround_cli.geometry.camera import Intrinsics
 from lookaround_cli.io.formats import ALL_FORMATS
+from lookaround_cli.io.folder.poses import pose_format_choices
 from lookaround_cli.io.log_ingest import LogIngestConfig
 from lookaround_cli.io.topic_select import TopicOverrides
 
@@ -62,7 +64,7 @@ def ingest(
     depth_scale: Optional[float] = typer.Option(None, help="Folders: depth units per metre (1000 = mm; TUM 5000)."),
     depth_encoding: str = typer.Option("scaled", help="Folders: scaled | nyu-disparity | sun-rotated."),
     pose_file: Optional[str] = typer.Option(None, help="Folders: pose file or folder (auto-detected)."),
-    pose_format: str = typer.Option("auto", help="Folders: auto | open3d-log | tum | xyzquat | matrix-folder | kitti."),
+    pose_format: str = typer.Option("auto", help=f"Folders: {' | '.join(pose_format_choices())}."),
     pose_convention: str = typer.Option("cv", help="Folders: camera axes of the poses, cv (OpenCV) or gl (OpenGL/Habitat)."),
     invert_poses: bool = typer.Option(False, help="Folders: the pose file holds world-to-camera transforms."),
     rgb_dir: Optional[str] = typer.Option(None, help="Folders: colour image folder or glob."),
@@ -76,25 +78,23 @@ def ingest(
     overwrite: bool = typer.Option(False, help="Replace an existing output folder."),
 ) -> None:
     """Convert robot logs or RGB-D folders into a lookaround dataset."""
-    from lookaround_cli.io.folder_reader import FolderOptions
+    from lookaround_cli.io.folder import FolderOptions
     from lookaround_cli.io.ingest import IngestRequest, run_ingest
     from lookaround_cli.io.output_dir import check_not_input
 
     check_not_input(out, [*sources, intrinsics, topic_map, config])
     file_cfg = load_config_file(config, "ingest")
     topic_keys = {"rgb_topic": "rgb", "depth_topic": "depth", "info_topic": "info", "pose_source": "pose_source"}
-    file_topics = TopicOverrides(**{v: file_cfg.pop(k) for k, v in topic_keys.items() if k in file_cfg})
+    file_topics = override(TopicOverrides(), {v: file_cfg.pop(k) for k, v in topic_keys.items() if k in file_cfg}, str(config))
     folder_fields = set(FolderOptions.__dataclass_fields__)
     file_folder = {k: file_cfg.pop(k) for k in list(file_cfg) if k in folder_fields and k not in LogIngestConfig.__dataclass_fields__}
-    log_cfg = apply_to_dataclass(LogIngestConfig(), file_cfg, str(config)) if file_cfg else LogIngestConfig()
+    log_cfg = override(LogIngestConfig(), file_cfg, str(config))
     cli_log = dict(sync_tolerance_ms=sync_tolerance, stride=stride, start_s=start, end_s=end, max_frames=max_frames,
                    episode=episode, fixed_frame=fixed_frame, camera_frame=camera_frame, pose_frame=pose_frame,
                    tf_max_gap_s=tf_max_gap, undistort=not no_undistort, rgb_format=rgb_format,
                    depth_png_level=depth_png_level, workers=workers, static_tf_topics=tuple(static_tf_topic or ()))
-    defaults = LogIngestConfig()
-    for k, v in cli_log.items():  # CLI wins over the file only where the user changed the default
-        if v != getattr(defaults, k):
-            setattr(log_cfg, k, v)
+    defaults = LogIngestConfig()  # CLI wins over the file only where the user changed the default
+    log_cfg = override(log_cfg, {k: v for k, v in cli_log.items() if v != getattr(defaults, k)}, "options")
     if rgb_format not in ("jpg", "png"):
         raise InputError(f"--rgb-format must be jpg or png, got {rgb_format!r}")
     from lookaround_cli.io.formats import FOLDER_FORMATS, detect_formats
@@ -103,11 +103,11 @@ def ingest(
     if kind not in FOLDER_FORMATS:  # folders read their intrinsics themselves (image size from the files)
         user_intr = _intrinsics(fx, fy, cx, cy, width, height)
         if intrinsics is not None:
-            from lookaround_cli.io.folder_reader import read_intrinsics_file
+            from lookaround_cli.io.folder import read_intrinsics_file
 
             user_intr = read_intrinsics_file(intrinsics, width, height)
         if user_intr is not None:
-            log_cfg.intrinsics = user_intr
+            log_cfg = override(log_cfg, {"intrinsics": user_intr}, "options")
     elif start is not None or end is not None:
         raise InputError("--start/--end (seconds) apply to logs; for folders use --first-frame/--last-frame")
 
@@ -116,15 +116,13 @@ def ingest(
         overrides = overrides.merged(TopicOverrides.from_file(topic_map))
     overrides = overrides.merged(file_topics)
 
-    folder = FolderOptions(**file_folder)
+    folder = override(FolderOptions(), file_folder, str(config))
     cli_folder = dict(depth_scale=depth_scale, depth_encoding=depth_encoding, pose_file=pose_file, pose_format=pose_format,
                       pose_convention=pose_convention, invert_poses=invert_poses, rgb_dir=rgb_dir, depth_dir=depth_dir,
                       frame_rate=frame_rate, intrinsics_file=str(intrinsics) if intrinsics else None,
                       fx=fx, fy=fy, cx=cx, cy=cy, association=association)
     fdefaults = FolderOptions()
-    for k, v in cli_folder.items():
-        if v != getattr(fdefaults, k):
-            setattr(folder, k, v)
+    folder = override(folder, {k: v for k, v in cli_folder.items() if v != getattr(fdefaults, k)}, "options")
 
     req = IngestRequest(sources=list(sources), out=out, fmt=kind, overrides=overrides, log=log_cfg, folder=folder,
                         overwrite=overwrite, first_frame=first_frame, last_frame=last_frame)

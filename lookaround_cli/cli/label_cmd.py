@@ -10,6 +10,7 @@ import typer
 from lookaround_cli.cli.app import app
 from lookaround_cli.cli.progress import console
 from lookaround_cli.errors import InputError
+from lookaround_cli.labeling.methods.registry import DEFAULT_METHOD, method_names
 
 
 @app.command(no_args_is_help=True)
@@ -18,7 +19,7 @@ def label(
     detections: Optional[str] = typer.Option(None, "--detections", "-d",
                                    help="Detection cache name under DATASET/detections/, or 'gt' (ground-truth masks) "
                                         "or 'gt-noisy[:SEED]' (with view-dependent class noise). Required unless --export-only."),
-    method: str = typer.Option("reconciliation", "--method", "-m", help="reconciliation (ours) | seal | self-training."),
+    method: str = typer.Option(DEFAULT_METHOD, "--method", "-m", help=f"{' | '.join(method_names())}."),
     out: Optional[Path] = typer.Option(None, "--out", "-o", help="Output COCO JSON (default DATASET/labels/METHOD.json; "
                                                                "a relative path is relative to the working directory)."),
     config: Optional[Path] = typer.Option(None, "--config", help=r"TOML/JSON with \[label] and \[map] tables (LabelConfig and MapConfig fields)."),
@@ -50,6 +51,7 @@ def label(
 ) -> None:
     """Turn detections into 3D-consistent pseudo-labels (COCO JSON) through the semantic voxel map."""
     from lookaround_cli.cli.progress import progress_bar
+    from lookaround_cli.config_override import override
     from lookaround_cli.io.dataset import Dataset
     from lookaround_cli.labeling.config import load_label_config
     from lookaround_cli.labeling.pipeline import run_label
@@ -86,7 +88,7 @@ def label(
         changes["ignore_score_threshold"] = ignore_from
     if no_ignore:
         changes["ignore_score_threshold"] = None
-    cfg = cfg.updated(changes, "--method/--no-artefacts/--merge-codetected/--min-view-support/--min-label-score/--ignore-from")
+    cfg = override(cfg, changes, "options")
     # A path the user types is relative to the working directory; the default lives in the dataset.
     out_path = out.resolve() if out is not None else ds.root / "labels" / f"{cfg.method}.json"
     from lookaround_cli.io.output_dir import check_not_input

@@ -125,7 +125,8 @@ def record_cmd(
     overwrite: bool = typer.Option(False, help="Replace an existing output."),
 ) -> None:
     """Drive the agent with a goal policy and record a robot log with ground truth."""
-    from lookaround_cli.sim.recorder import RecordConfig, record
+    from lookaround_cli.policy.record import record
+    from lookaround_cli.sim.recorder import RecordConfig
 
     _not_input(out, scene)
     sc = _load_scene(scene)

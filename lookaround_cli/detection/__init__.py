@@ -1,5 +1,6 @@
 """The detector: model builders, class maps, probability/feature-aware ROI heads, inference and its
-cache, Disagreement Reconciliation losses, and the fine-tuning engine.
+cache, the detection sources of a dataset (cache, ``gt``, ``gt-noisy``), Disagreement Reconciliation
+losses, and the fine-tuning engine.
 
 Public API (imported lazily, so that ``import lookaround_cli.detection.cache`` stays torch-free)::
 
@@ -11,6 +12,7 @@ Public API (imported lazily, so that ``import lookaround_cli.detection.cache`` s
     run_detection, load_detections, DetectionCache                             (cache)
     TrainConfig, train                                                         (engine)
     LabelSource, AugmentConfig                                                 (train_data)
+    open_source, GroundTruth, DetectionSource                                  (sources)
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ _EXPORTS = {
     "build_from_weights": "checkpoint", "save_checkpoint": "checkpoint", "model_payload": "checkpoint",
     "Detector": "inference", "run_detection": "cache", "load_detections": "cache", "DetectionCache": "cache",
     "TrainConfig": "engine", "train": "engine", "LabelSource": "train_data", "AugmentConfig": "train_data",
+    "open_source": "sources", "GroundTruth": "sources", "DetectionSource": "sources",
 }
 __all__ = sorted(_EXPORTS)
 

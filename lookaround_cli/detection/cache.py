@@ -37,12 +37,12 @@ from typing import Any
 import numpy as np
 
 from lookaround_cli import __version__
+from lookaround_cli.core.detections import FrameDetections
 from lookaround_cli.detection.config import box_feature_dim
 from lookaround_cli.errors import InputError, OutputExistsError
 from lookaround_cli.io import coco as coco_io
 from lookaround_cli.io.atomic import write_bytes_atomic, write_json_atomic
 from lookaround_cli.io.dataset import Dataset
-from lookaround_cli.mapping.detections import FrameDetections
 
 FORMAT = "lookaround-detections"
 VERSION = 1
@@ -101,11 +101,11 @@ def _decode_chunk(path: Path) -> list[FrameDetections]:
     n_total = int(off[-1])
     n_counts = int(np.count_nonzero(a["rle"] == 10)) + 1 if a["rle"].size else 0
     if n_counts != n_total:
-        raise InputError(f"{path}: {n_counts} masks for {n_total} detections: damaged chunk; rerun detect with --overwrite")
+        raise InputError(f"{path}: {n_counts} masks for {n_total} detections: damaged chunk; rerun detect with `overwrite=True`")
     try:
         masks_all = coco_io.decode_joined_counts(a["rle"], n_total, h, w)
     except InputError as err:
-        raise InputError(f"{path}: {err}: damaged chunk; rerun detect with --overwrite") from None
+        raise InputError(f"{path}: {err}: damaged chunk; rerun detect with `overwrite=True`") from None
     feats = a["features"].astype(np.float32)
     out = []
     for j in range(len(a["frame_index"])):
@@ -250,13 +250,13 @@ def run_detection(dataset: Dataset, name: str, detector: Any, overwrite: bool = 
     if root.exists() and overwrite:
         if not meta_path.is_file() and any(root.iterdir()):
             raise OutputExistsError(f"{root}: holds files that are not lookaround detections (no meta.json); "
-                                    "refusing to replace it: choose another --detector name")
+                                    "refusing to replace it: choose another `name`")
         shutil.rmtree(root)
     elif meta_path.is_file():
         old = json.loads(meta_path.read_text())
         if old.get("key") != key or int(old.get("frame_count", -1)) != n or int(old.get("chunk_size", -1)) != chunk:
             raise OutputExistsError(f"{root}: detections {name!r} were made with other weights or settings; "
-                                    "pass --overwrite to replace them or choose another --detector name")
+                                    "pass `overwrite=True` to replace them or choose another `name`")
         if old.get("complete"):
             if progress:
                 progress(n, n)
@@ -335,7 +335,7 @@ def write_cache(dataset: Dataset, name: str, meta: dict[str, Any], frames: Calla
                 progress(n, n)
             return DetectionCache(root, old, 0)
         raise OutputExistsError(f"{root}: detections {name!r} exist and were made from other inputs; "
-                                "pass --overwrite to replace them or choose another --detector name")
+                                "pass `overwrite=True` to replace them or choose another `name`")
     if root.exists():
         shutil.rmtree(root)
     (root / "chunks").mkdir(parents=True, exist_ok=True)

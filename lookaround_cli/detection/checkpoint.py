@@ -126,9 +126,9 @@ def load_model_weights(model: nn.Module, state: dict[str, torch.Tensor], where: 
     missing = [k for k in result.missing_keys if ".embed_head." not in k and not k.endswith("num_batches_tracked")]
     unexpected = [k for k in result.unexpected_keys if not k.endswith("num_batches_tracked")]
     if unexpected:
-        raise InputError(f"{where}: {len(unexpected)} unexpected weight(s), e.g. {unexpected[0]}: another architecture? (pass --arch)")
+        raise InputError(f"{where}: {len(unexpected)} unexpected weight(s), e.g. {unexpected[0]}: another architecture? (pass `arch`)")
     if missing:
-        raise InputError(f"{where}: {len(missing)} missing weight(s), e.g. {missing[0]}: another architecture? (pass --arch)")
+        raise InputError(f"{where}: {len(missing)} missing weight(s), e.g. {missing[0]}: another architecture? (pass `arch`)")
 
 
 @dataclass
@@ -181,7 +181,7 @@ def load_weights(weights: str | Path, arch: str | None = None, class_names: tupl
             raise InputError(f"{path}: checkpoint version {obj['version']} is newer than this lookaround; upgrade")
         cfg = ModelConfig.from_dict(obj["model_config"])
         if arch is not None and resolve_arch(arch) != cfg.arch:
-            raise InputError(f"{path}: the checkpoint is a {cfg.arch}, not {resolve_arch(arch)}; drop --arch")
+            raise InputError(f"{path}: the checkpoint is a {cfg.arch}, not {resolve_arch(arch)}; drop `arch`")
         if overrides:
             cfg = cfg.replace(**overrides)
         return LoadedWeights(cfg, obj["model"], sha, str(path), obj)
@@ -194,10 +194,10 @@ def load_weights(weights: str | Path, arch: str | None = None, class_names: tupl
     n_out = int(state[key].shape[0])
     if class_names is None:
         if n_out != 91:
-            raise InputError(f"{path}: a {n_out - 1}-class state_dict without class names; pass --class-names")
+            raise InputError(f"{path}: a {n_out - 1}-class state_dict without class names; pass `class_names`")
         class_names = _coco_names()
     if len(class_names) != n_out - 1:
-        raise InputError(f"{path}: the state_dict has {n_out - 1} classes, --class-names gives {len(class_names)}")
+        raise InputError(f"{path}: the state_dict has {n_out - 1} classes, `class_names` gives {len(class_names)}")
     if arch is None:
         arch = "maskrcnn_resnet50_fpn_v2" if any(".conv5." in k or "box_head.0.0" in k for k in state) else "maskrcnn_resnet50_fpn"
     cfg = default_config(arch, tuple(class_names), **overrides)
@@ -212,7 +212,7 @@ def _hub_weights(arch: str, overrides: dict[str, Any]) -> LoadedWeights:
     enums = {"maskrcnn_resnet50_fpn": MaskRCNN_ResNet50_FPN_Weights.DEFAULT,
              "maskrcnn_resnet50_fpn_v2": MaskRCNN_ResNet50_FPN_V2_Weights.DEFAULT}
     if arch not in enums:
-        raise InputError(f"--weights DEFAULT: torchvision has no COCO weights for {arch}; pass a checkpoint file "
+        raise InputError(f"`weights` DEFAULT: torchvision has no COCO weights for {arch}; pass a checkpoint file "
                          "(e.g. data_samples/detector/compact_source.pt)")
     w = enums[arch]
     fname = os.path.basename(w.url)
@@ -223,8 +223,8 @@ def _hub_weights(arch: str, overrides: dict[str, Any]) -> LoadedWeights:
         try:
             torch.hub.load_state_dict_from_url(w.url, progress=True, check_hash=True)
         except Exception as e:
-            raise InputError(f"--weights DEFAULT: cannot download {w.url} ({type(e).__name__}); offline? download it on a "
-                             f"connected machine into {cached.parent}/ or pass --weights PATH") from None
+            raise InputError(f"`weights` DEFAULT: cannot download {w.url} ({type(e).__name__}); offline? download it on a "
+                             f"connected machine into {cached.parent}/ or pass `weights` PATH") from None
         finally:
             socket.setdefaulttimeout(old)
     state = torch.load(cached, map_location="cpu", weights_only=True)

@@ -23,16 +23,14 @@ the engine never sees test data).
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import json
 import math
 import random
-import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, cast
+from typing import Any, ClassVar, cast
 
 import numpy as np
 import torch
@@ -44,16 +42,18 @@ from lookaround_cli.detection.checkpoint import (
     build_from_weights, load_model_weights, load_weights, model_payload, read_checkpoint, save_checkpoint,
 )
 from lookaround_cli.detection.config import LossConfig, ModelConfig
-from lookaround_cli.detection.distributed import DistInfo, all_reduce_mean, barrier, init_distributed
-from lookaround_cli.detection.inference import forward_images, resolve_device
+from lookaround_cli.detection.distributed import DistInfo, barrier, init_distributed
+from lookaround_cli.detection.inference import resolve_device
 from lookaround_cli.detection.distill import Teacher
 from lookaround_cli.detection.models import build_detector
 from lookaround_cli.detection.sampler import InstanceGroupBatchSampler
 from lookaround_cli.detection.train_data import AugmentConfig, LabelledFrames, LabelSource, collate
-from lookaround_cli.detection.train_log import MetricsLog
+from lookaround_cli.detection.train_log import CallbackList, MetricsLog, ProgressHooks, TrainCallback
+from lookaround_cli.detection.train_loop import (
+    StepSettings, Validation, evaluate, select_checkpoint, train_one_epoch, update_best,
+)
 from lookaround_cli.errors import InputError, OutputExistsError
 from lookaround_cli.io.atomic import write_json_atomic
-from lookaround_cli.io.dataset import read_rgb
 
 SELECT_RULES = ("last", "best-val")
 #: Settings that may differ on --resume (they do not change the result).
@@ -116,6 +116,9 @@ class TrainConfig:
     val_max_images: int | None = None
     max_steps: int | None = None
     skip_unlabelled: bool = False
+    #: nested configs whose fields a config file or an option may set at the top level
+    #: (``soft_alpha`` for ``losses.soft_alpha``, ``brightness`` for ``augment.brightness``)
+    OVERRIDE_FLAT: ClassVar[tuple[str, ...]] = ("losses", "augment")
 
     def validate(self) -> None:
         if self.epochs < 1 or self.batch_size < 1 or self.micro_batch < 1:
@@ -131,25 +134,6 @@ class TrainConfig:
         if self.precision not in ("fp32", "bf16"):
             raise InputError(f"precision must be fp32 or bf16, got {self.precision!r}")
         self.losses.validate()
-
-    def with_flat(self, values: dict[str, Any], where: str = "config") -> "TrainConfig":
-        """A copy with ``values`` set; keys may name TrainConfig, LossConfig or AugmentConfig fields."""
-        own = {f.name for f in dataclasses.fields(self)}
-        lossk = {f.name for f in dataclasses.fields(LossConfig)}
-        augk = {f.name for f in dataclasses.fields(AugmentConfig)}
-        top, lo, au = {}, {}, {}
-        for k, v in values.items():
-            k = k.replace("-", "_")
-            if k in own and k not in ("losses", "augment"):
-                top[k] = v
-            elif k in lossk:
-                lo[k] = v
-            elif k in augk:
-                au[k] = v
-            else:
-                raise InputError(f"{where}: unknown option {k!r}")
-        return dataclasses.replace(self, losses=dataclasses.replace(self.losses, **lo),
-                                   augment=dataclasses.replace(self.augment, **au), **top)
 
 
 @dataclass
@@ -180,10 +164,6 @@ def _seed_all(seed: int) -> None:
     torch.manual_seed(seed)
 
 
-def _step_seed(seed: int, epoch: int, micro: int, rank: int) -> int:
-    return (seed * 1_000_003 + epoch * 10_007 + micro * 101 + rank) % (2 ** 31 - 1)
-
-
 def _lr_lambda(cfg: TrainConfig, total_steps: int) -> Callable[[int], float]:
     def f(step: int) -> float:
         w = 1.0
@@ -204,60 +184,11 @@ def _comparable(config_json: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in config_json.items() if k not in RESUME_FREE}
 
 
-@dataclass
-class _ValSet:
-    source: LabelSource
-    gt: dict
-    images: list[tuple[int, Path]]
-
-
-def _load_val(sources: list[LabelSource], max_images: int | None) -> list[_ValSet]:
-    out = []
-    for src in sources:
-        lp = src.labels_path()
-        if not lp.is_file():
-            raise InputError(f"{lp}: validation labels not found")
-        gt = json.loads(lp.read_text())
-        ims = [(int(im["id"]), Path(src.dataset) / im["file_name"]) for im in gt.get("images", [])]
-        if max_images is not None and len(ims) > max_images:
-            step = len(ims) / max_images
-            ims = [ims[int(i * step)] for i in range(max_images)]
-            keep = {i for i, _ in ims}
-            gt = {**gt, "images": [im for im in gt["images"] if int(im["id"]) in keep],
-                  "annotations": [a for a in gt.get("annotations", []) if int(a["image_id"]) in keep]}
-        out.append(_ValSet(src, gt, ims))
-    return out
-
-
-def validate(model: nn.Module, val_sets: list[_ValSet], class_names: tuple[str, ...], device: torch.device,
-             bf16: bool, batch: int) -> dict[str, Any]:
-    """mAP@50 of ``model`` on each validation set, and their mean."""
-    from lookaround_cli.evaluation.coco_eval import evaluate_boxes
-    from lookaround_cli.evaluation.predictions import detections_to_results
-
-    was_training = model.training
-    model.eval()
-    per = []
-    try:
-        for vs in val_sets:
-            dets = []
-            for b in range(0, len(vs.images), batch):
-                chunk = vs.images[b:b + batch]
-                outs = forward_images(model, [read_rgb(p) for _, p in chunk], device, bf16)
-                for (img_id, _), o in zip(chunk, outs):
-                    dets.append((img_id, o["boxes"].cpu().numpy(), o["scores"].cpu().numpy(), o["labels"].cpu().numpy()))
-            res = evaluate_boxes(vs.gt, detections_to_results(dets, class_names, vs.gt))
-            per.append({"labels": str(vs.source.labels_path()), "map50": res.map50, "map": res.map})
-    finally:
-        model.train(was_training)
-    return {"map50": float(np.mean([p["map50"] for p in per])) if per else None, "per_source": per}
-
-
 def _make_model(init_weights: str | Path | None, model_config: ModelConfig | None, class_names: tuple[str, ...] | None,
                 config: TrainConfig, arch: str | None) -> tuple[nn.Module, ModelConfig, dict[str, Any]]:
     if init_weights is None:
         if model_config is None:
-            raise InputError("finetune: pass --weights (a detector to start from) or --arch to train from scratch")
+            raise InputError("finetune: pass `init_weights` (a detector to start from) or `model_config` to train from scratch")
         cfg = model_config if class_names is None else model_config.replace(class_names=tuple(class_names))
         torch.manual_seed(config.seed)
         return build_detector(cfg, config.losses), cfg, {"weights": None}
@@ -305,82 +236,100 @@ def _teacher(model: nn.Module, resumed: bool, init_meta: dict[str, Any], cfg: Mo
     weights = init_meta.get("weights")
     if weights is None:
         raise InputError("distill_weight > 0 keeps the starting detector's view of the background: "
-                         "it needs --weights (a detector to fine-tune), not training from scratch")
+                         "it needs `init_weights` (a detector to fine-tune), not training from scratch")
     if not resumed:
         return Teacher(model)
     if not Path(weights).is_file() and weights != "DEFAULT":
-        raise InputError(f"--resume with distill_weight > 0: the starting weights {weights} are gone; "
-                         "put them back or start again with --overwrite")
+        raise InputError(f"`resume=True` with finetune.distill_weight > 0: the starting weights {weights} are gone; "
+                         "put them back or start again with `overwrite=True`")
     start, _, _ = _make_model(weights, None, cfg.class_names, config, arch)
     return Teacher(start)
 
 
-def train(sources: list[LabelSource], out_dir: Path | str, config: TrainConfig = TrainConfig(),
-          init_weights: str | Path | None = None, model_config: ModelConfig | None = None,
-          val_sources: list[LabelSource] | None = None, class_names: tuple[str, ...] | None = None,
-          arch: str | None = None, resume: bool = False, overwrite: bool = False,
-          on_step: Callable[[dict[str, Any]], None] | None = None,
-          on_epoch: Callable[[dict[str, Any]], None] | None = None,
-          on_start: Callable[[dict[str, Any]], None] | None = None) -> TrainResult:
-    """Fine-tune (or train from scratch) a detector on COCO labels.
+@dataclass(frozen=True)
+class _RunFiles:
+    """The checkpoints of a run in ``out`` (see the module docstring)."""
 
-    Args:
-        sources: training datasets and their labels.
-        out_dir: output folder (see the module docstring).
-        config: training settings.
-        init_weights: checkpoint to start from (or ``DEFAULT``); None trains ``model_config`` from scratch.
-        model_config: architecture for training from scratch (or ``min_size``/``max_size`` overrides).
-        val_sources: validation labels for ``select="best-val"`` (never the test set).
-        class_names: the task classes (default: the paper's six for a COCO checkpoint, else the
-            checkpoint's own classes).
-        arch: architecture of a plain state-dict checkpoint.
-        resume: continue from ``OUT/last.pt``.
-        overwrite: replace an existing run in ``out_dir``.
-        on_step / on_epoch / on_start: callbacks (rank 0 only) for progress display.
+    out: Path
 
-    Raises:
-        InputError: bad inputs; OutputExistsError: ``out_dir`` has a run and neither resume nor overwrite.
-    """
-    config.validate()
-    info: DistInfo = init_distributed()
-    out = Path(out_dir)
-    last_path, best_path, model_path = out / "last.pt", out / "best.pt", out / "model.pt"
-    if config.select == "best-val" and not val_sources:
-        raise InputError("--select best-val needs --val DATASET[:LABELS] (held-out labels, never the test set)")
-    if last_path.exists() and not resume and not overwrite:
-        raise OutputExistsError(f"{out}: a training run exists; pass --resume to continue it or --overwrite to start again")
-    if resume and not last_path.exists():
-        raise InputError(f"{out}: nothing to resume (no last.pt)")
+    @property
+    def last(self) -> Path:
+        return self.out / "last.pt"
+
+    @property
+    def best(self) -> Path:
+        return self.out / "best.pt"
+
+    @property
+    def model(self) -> Path:
+        return self.out / "model.pt"
+
+
+def _check_run(files: _RunFiles, config: TrainConfig, validation: Validation | None, resume: bool, overwrite: bool) -> None:
+    """Refuse a run that cannot select its checkpoint, would replace a run, or has nothing to resume."""
+    if config.select == "best-val" and (validation is None or not validation.sources):
+        raise InputError("finetune.select best-val needs `validation` (held-out labels, never the test set)")
+    if files.last.exists() and not resume and not overwrite:
+        raise OutputExistsError(f"{files.out}: a training run exists; pass `resume=True` to continue it or `overwrite=True` to start again")
+    if resume and not files.last.exists():
+        raise InputError(f"{files.out}: nothing to resume (no last.pt)")
+
+
+def _train_device(config: TrainConfig, info: DistInfo) -> torch.device:
+    """The device this rank trains on (its own GPU under DDP); sets torch's CPU threads."""
     if config.threads:
         torch.set_num_threads(int(config.threads))
     device = resolve_device(config.device)
     if info.enabled and device.type == "cuda":
         device = torch.device("cuda", info.local_rank)
-    _seed_all(config.seed)
+    return device
 
-    state: dict[str, Any] | None = read_checkpoint(last_path) if resume else None
+
+def _initial_model(sources: list[LabelSource], config: TrainConfig, state: dict[str, Any] | None, last_path: Path,
+                   init_weights: str | Path | None, model_config: ModelConfig | None, class_names: tuple[str, ...] | None,
+                   arch: str | None) -> tuple[nn.Module, ModelConfig, dict[str, Any]]:
+    """The model to train, its config and where it came from: the resumed run's, or a new one."""
     if state is not None:
         cfg = ModelConfig.from_dict(state["model_config"])
         model = build_detector(cfg, config.losses)
         load_model_weights(model, state["model"], str(last_path))
-        init_meta = state.get("init", {})
-    else:
-        if class_names is None and init_weights is not None:
-            class_names = labels_class_names(sources)
-        model, cfg, init_meta = _make_model(init_weights, model_config, class_names, config, arch)
-    teacher = _teacher(model, state is not None, init_meta, cfg, config, arch)
-    config_json = {**to_jsonable(config), "sources": [to_jsonable(dataclasses.asdict(s)) for s in sources],
-                   "val_sources": [to_jsonable(dataclasses.asdict(s)) for s in (val_sources or [])], "init": init_meta,
-                   "world_size": info.world_size}
-    if state is not None:
-        old = state.get("config", {})
-        diff = sorted(k for k in set(_comparable(old)) | set(_comparable(config_json))
-                      if _comparable(old).get(k) != _comparable(config_json).get(k) and k != "init")
-        if diff:
-            raise InputError(f"--resume: {out} was trained with other settings ({', '.join(diff)}); use another --out")
+        return model, cfg, state.get("init", {})
+    if class_names is None and init_weights is not None:
+        class_names = labels_class_names(sources)
+    return _make_model(init_weights, model_config, class_names, config, arch)
 
+
+def _config_json(config: TrainConfig, sources: list[LabelSource], validation: Validation | None,
+                 init_meta: dict[str, Any], info: DistInfo) -> dict[str, Any]:
+    """The run's settings as ``config.json`` (``train``) and every checkpoint record them."""
+    val_sources = list(validation.sources) if validation is not None else []
+    return {**to_jsonable(config), "sources": [to_jsonable(dataclasses.asdict(s)) for s in sources],
+            "val_sources": [to_jsonable(dataclasses.asdict(s)) for s in val_sources], "init": init_meta,
+            "world_size": info.world_size}
+
+
+def _check_resumable(state: dict[str, Any], config_json: dict[str, Any], out: Path) -> None:
+    """Refuse to resume a run with settings that change the result."""
+    old, new = _comparable(state.get("config", {})), _comparable(config_json)
+    diff = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k) and k != "init")
+    if diff:
+        raise InputError(f"`resume=True`: {out} was trained with other settings ({', '.join(diff)}); use another `out`")
+
+
+@dataclass
+class _Batches:
+    """The training data, its sampler and loader, and the step plan."""
+
+    data: LabelledFrames
+    sampler: InstanceGroupBatchSampler
+    loader: torch.utils.data.DataLoader
+    accum: int
+    steps_per_epoch: int
+    total_steps: int
+
+
+def _batches(sources: list[LabelSource], cfg: ModelConfig, config: TrainConfig, info: DistInfo) -> _Batches:
     data = LabelledFrames(sources, cfg.class_names, config.augment, config.seed, skip_unlabelled=config.skip_unlabelled)
-    val_sets = _load_val(val_sources, config.val_max_images) if val_sources else []
     sampler = InstanceGroupBatchSampler(data.instances(), config.micro_batch, config.seed, info.rank,
                                         info.world_size, config.group_views)
     loader = torch.utils.data.DataLoader(data, batch_sampler=sampler, num_workers=config.workers, collate_fn=collate,
@@ -390,159 +339,175 @@ def train(sources: list[LabelSource], out_dir: Path | str, config: TrainConfig =
     total_steps = steps_per_epoch * config.epochs
     if config.max_steps is not None:
         total_steps = min(total_steps, int(config.max_steps))
+    return _Batches(data, sampler, loader, accum, steps_per_epoch, total_steps)
 
-    model.to(device).train()
-    if teacher is not None:
-        teacher.to(device).attach(model)
-    if not config.losses.use_triplet and getattr(model.roi_heads, "embed_head", None) is not None:
-        model.roi_heads.embed_head.requires_grad_(False)  # unused: keep it out of the optimiser and of DDP
+
+def _optimiser(model: nn.Module, config: TrainConfig,
+               steps_per_epoch: int) -> tuple[torch.optim.Optimizer, torch.optim.lr_scheduler.LambdaLR]:
+    """The optimiser over the trainable parameters and its learning-rate schedule."""
+    heads: Any = getattr(model, "roi_heads", None)
+    if not config.losses.use_triplet and getattr(heads, "embed_head", None) is not None:
+        heads.embed_head.requires_grad_(False)  # unused: keep it out of the optimiser and of DDP
     params = [p for p in model.parameters() if p.requires_grad]
     if config.optimizer == "adamw":
         opt: torch.optim.Optimizer = torch.optim.AdamW(params, lr=config.lr, weight_decay=config.weight_decay)
     else:
         opt = torch.optim.SGD(params, lr=config.lr, momentum=config.momentum, weight_decay=config.weight_decay)
-    sched = torch.optim.lr_scheduler.LambdaLR(opt, _lr_lambda(config, steps_per_epoch * config.epochs))
-    start_epoch, step = 0, 0
-    best: dict[str, Any] = {"rule": config.select, "epoch": None, "val_map50": None}
-    history: list[dict[str, Any]] = []
-    if state is not None:
-        opt.load_state_dict(state["optimizer"])
-        sched.load_state_dict(state["scheduler"])
-        start_epoch, step = int(state["epoch"]), int(state["step"])
-        best = dict(state.get("best", best))
-        history = list(state.get("history", []))
-    net: nn.Module = model
-    if info.enabled:
-        net = nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None,
-                                                  find_unused_parameters=False)
-    log = MetricsLog(out, enabled=info.is_main, resume_epoch=start_epoch if state is not None else None)
+    return opt, torch.optim.lr_scheduler.LambdaLR(opt, _lr_lambda(config, steps_per_epoch * config.epochs))
+
+
+@dataclass
+class _Progress:
+    """Where the run stands: finished epochs, optimiser steps, the best epoch, per-epoch records."""
+
+    epoch: int
+    step: int
+    best: dict[str, Any]
+    history: list[dict[str, Any]]
+
+
+def _progress(state: dict[str, Any] | None, opt: torch.optim.Optimizer, sched: torch.optim.lr_scheduler.LambdaLR,
+              rule: str) -> _Progress:
+    """A fresh run's start, or the resumed run's progress (its optimiser and schedule restored)."""
+    best: dict[str, Any] = {"rule": rule, "epoch": None, "val_map50": None}
+    if state is None:
+        return _Progress(0, 0, best, [])
+    opt.load_state_dict(state["optimizer"])
+    sched.load_state_dict(state["scheduler"])
+    return _Progress(int(state["epoch"]), int(state["step"]), dict(state.get("best", best)), list(state.get("history", [])))
+
+
+def _ddp(model: nn.Module, info: DistInfo, device: torch.device) -> nn.Module:
+    """The model wrapped for DDP (itself in a single process)."""
+    if not info.enabled:
+        return model
+    return nn.parallel.DistributedDataParallel(model, device_ids=[device.index] if device.type == "cuda" else None,
+                                               find_unused_parameters=False)
+
+
+def _start_outputs(files: _RunFiles, info: DistInfo, resumed_epoch: int | None, doc: dict[str, Any]) -> MetricsLog:
+    """The metrics log, and ``config.json``; a fresh run first removes an earlier run's checkpoints."""
+    log = MetricsLog(files.out, enabled=info.is_main, resume_epoch=resumed_epoch)
     if info.is_main:
-        out.mkdir(parents=True, exist_ok=True)
-        if state is None:  # a fresh run (or --overwrite): no checkpoint of an earlier run may stay beside it
-            for stale in (last_path, best_path, model_path, out / "loss_curve.png"):
+        files.out.mkdir(parents=True, exist_ok=True)
+        if resumed_epoch is None:  # a fresh run (or --overwrite): no checkpoint of an earlier run may stay beside it
+            for stale in (files.last, files.best, files.model, files.out / "loss_curve.png"):
                 stale.unlink(missing_ok=True)
-        write_json_atomic(out / "config.json", {"train": config_json, "model_config": cfg.to_dict(),
-                                                "data": data.report.to_dict(), "selection_rule": config.select,
-                                                "accumulation": accum, "steps_per_epoch": steps_per_epoch})
-    if on_start and info.is_main:
-        on_start({"images": len(data), "steps_per_epoch": steps_per_epoch, "total_steps": total_steps,
-                  "new_classes": list(init_meta.get("new_classes", [])),
-                  "accumulation": accum, "start_epoch": start_epoch, "step": step, "data": data.report.to_dict(),
-                  "device": str(device), "model_config": cfg.to_dict()})
-    autocast = (lambda: torch.autocast(device.type, dtype=torch.bfloat16)) if config.precision == "bf16" else contextlib.nullcontext
-    roi: Any = _unwrap(net).roi_heads  # the project's RoIHeads (roi_heads.py), with last_terms
-    t_run, imgs_run = 0.0, 0
-    stopped = False
-    epochs_done = start_epoch
-    for epoch in range(start_epoch, config.epochs):
-        if stopped:
-            break
-        data.set_epoch(epoch)
-        sampler.set_epoch(epoch)
-        net.train()
-        opt.zero_grad(set_to_none=True)
-        n_micro = len(sampler)
-        sums: dict[str, float] = {}
-        n_steps_epoch = 0
-        group: dict[str, float] = {}
-        group_imgs, group_n = 0, 0
-        t_group = time.perf_counter()
-        for mi, (images, targets) in enumerate(loader):
-            torch.manual_seed(_step_seed(config.seed, epoch, mi, info.rank))
-            images = [im.to(device, non_blocking=True) for im in images]
-            targets = [{k: v.to(device) for k, v in t.items() if k != "image_index"} for t in targets]
-            group_start = (mi // accum) * accum
-            in_group = min(accum, n_micro - group_start)
-            last_of_group = (mi + 1 - group_start) == in_group
-            sync = contextlib.nullcontext() if (last_of_group or not info.enabled) else cast(nn.parallel.DistributedDataParallel, net).no_sync()
-            with sync:
-                with autocast():
-                    losses = net(images, targets)
-                total = sum(losses.values())
-                if not torch.isfinite(total):
-                    bad = {k: float(v) for k, v in losses.items()}
-                    raise InputError(f"training diverged at epoch {epoch + 1}, step {step + 1}: losses {bad}; lower --lr")
-                (total / in_group).backward()
-            for k, v in losses.items():
-                group[k] = group.get(k, 0.0) + float(v.detach())
-            for k, v in roi.last_terms.items():
-                group[k] = group.get(k, 0.0) + float(v)
-            group["loss_total"] = group.get("loss_total", 0.0) + float(total.detach())
-            group_imgs += len(images)
-            group_n += 1
-            if not last_of_group:
-                continue
-            if config.grad_clip:
-                torch.nn.utils.clip_grad_norm_(params, config.grad_clip)
-            opt.step()
-            sched.step()
-            opt.zero_grad(set_to_none=True)
-            step += 1
-            n_steps_epoch += 1
-            dt = time.perf_counter() - t_group
-            t_run += dt
-            imgs_run += group_imgs * info.world_size
-            rec: dict[str, Any] = {"epoch": epoch, "step": step, "lr": opt.param_groups[0]["lr"],
-                                   "images": group_imgs * info.world_size, "seconds": round(dt, 4),
-                                   "images_per_s": round(group_imgs * info.world_size / dt, 3) if dt > 0 else None}
-            for k, v in group.items():
-                rec[k] = all_reduce_mean(v / group_n, info, device)
-                sums[k] = sums.get(k, 0.0) + rec[k]
-            log.step(rec)
-            if on_step and info.is_main:
-                on_step({**rec, "total_steps": total_steps, "epochs": config.epochs})
-            group, group_imgs, group_n = {}, 0, 0
-            t_group = time.perf_counter()
-            if config.max_steps is not None and step >= config.max_steps:
-                stopped = True
-                break
-        epoch_rec: dict[str, Any] = {"epoch": epoch, "steps": n_steps_epoch,
-                                     **{k: v / max(1, n_steps_epoch) for k, v in sums.items()}}
-        if val_sets and info.is_main:
-            v = validate(_unwrap(net), val_sets, cfg.class_names, device, config.precision == "bf16", config.micro_batch)
+        write_json_atomic(files.out / "config.json", doc)
+    return log
+
+
+def _save_epoch(files: _RunFiles, model: nn.Module, cfg: ModelConfig, opt: torch.optim.Optimizer,
+                sched: torch.optim.lr_scheduler.LambdaLR, progress: _Progress, epoch: int, finished: int,
+                config_json: dict[str, Any], rule: str, improved: bool) -> None:
+    """``last.pt`` after ``epoch`` (``finished`` epochs done), and ``best.pt`` when it is the best."""
+    payload = model_payload(model, cfg, optimizer=opt.state_dict(), scheduler=sched.state_dict(),
+                            epoch=finished, step=progress.step, config=config_json, init=config_json["init"],
+                            best=progress.best if rule == "best-val" else {"rule": "last", "epoch": epoch},
+                            history=progress.history)
+    save_checkpoint(files.last, payload)
+    if improved:
+        save_checkpoint(files.best, payload)
+
+
+def _export(files: _RunFiles, rule: str, best: dict[str, Any], config_json: dict[str, Any],
+            data_report: dict[str, Any]) -> dict[str, Any]:
+    """Write the selected checkpoint as ``model.pt`` (model only) and its selection into ``config.json``."""
+    chosen, selection = select_checkpoint(files.last, files.best, rule, best)
+    export = {"format": chosen["format"], "version": chosen["version"], "model_config": chosen["model_config"],
+              "model": chosen["model"], "training": {"selection": selection, "config": config_json,
+                                                     "history": chosen.get("history", []), "data": data_report}}
+    save_checkpoint(files.model, export)
+    cj = json.loads((files.out / "config.json").read_text())
+    cj["selection"] = selection
+    write_json_atomic(files.out / "config.json", cj)
+    return selection
+
+
+def train(sources: list[LabelSource], out_dir: Path | str, config: TrainConfig = TrainConfig(),
+          init_weights: str | Path | None = None, model_config: ModelConfig | None = None,
+          validation: Validation | None = None, class_names: tuple[str, ...] | None = None,
+          arch: str | None = None, resume: bool = False, overwrite: bool = False,
+          on_step: Callable[[dict[str, Any]], None] | None = None,
+          on_epoch: Callable[[dict[str, Any]], None] | None = None,
+          on_start: Callable[[dict[str, Any]], None] | None = None,
+          callbacks: Sequence[TrainCallback] = ()) -> TrainResult:
+    """Fine-tune (or train from scratch) a detector on COCO labels.
+
+    Args:
+        sources: training datasets and their labels.
+        out_dir: output folder (see the module docstring).
+        config: training settings.
+        init_weights: checkpoint to start from (or ``DEFAULT``); None trains ``model_config`` from scratch.
+        model_config: architecture for training from scratch (or ``min_size``/``max_size`` overrides).
+        validation: scores the model after each epoch (needed by ``select="best-val"``; never on
+            the test set), e.g. ``evaluation.train_validation.HeldOutValidation`` (mAP@50 on held-out labels).
+        class_names: the task classes (default: the paper's six for a COCO checkpoint, else the
+            checkpoint's own classes).
+        arch: architecture of a plain state-dict checkpoint.
+        resume: continue from ``OUT/last.pt``.
+        overwrite: replace an existing run in ``out_dir``.
+        on_step / on_epoch / on_start: progress functions (rank 0 only; see :class:`ProgressHooks`).
+        callbacks: more rank-0 hooks, called after the metrics log and before the progress functions.
+
+    Raises:
+        InputError: bad inputs; OutputExistsError: ``out_dir`` has a run and neither resume nor overwrite.
+    """
+    config.validate()
+    info: DistInfo = init_distributed()
+    files = _RunFiles(Path(out_dir))
+    _check_run(files, config, validation, resume, overwrite)
+    device = _train_device(config, info)
+    _seed_all(config.seed)
+    state: dict[str, Any] | None = read_checkpoint(files.last) if resume else None
+    model, cfg, init_meta = _initial_model(sources, config, state, files.last, init_weights, model_config, class_names, arch)
+    teacher = _teacher(model, state is not None, init_meta, cfg, config, arch)
+    config_json = _config_json(config, sources, validation, init_meta, info)
+    if state is not None:
+        _check_resumable(state, config_json, files.out)
+    batches = _batches(sources, cfg, config, info)
+    model.to(device).train()
+    if teacher is not None:
+        teacher.to(device).attach(model)
+    opt, sched = _optimiser(model, config, batches.steps_per_epoch)
+    progress = _progress(state, opt, sched, config.select)
+    net = _ddp(model, info, device)
+    data_report = batches.data.report.to_dict()
+    log = _start_outputs(files, info, progress.epoch if state is not None else None,
+                         {"train": config_json, "model_config": cfg.to_dict(), "data": data_report,
+                          "selection_rule": config.select, "accumulation": batches.accum,
+                          "steps_per_epoch": batches.steps_per_epoch})
+    hooks = CallbackList([log, *callbacks, ProgressHooks(on_start, on_step, on_epoch)] if info.is_main else [])
+    hooks.on_start({"images": len(batches.data), "steps_per_epoch": batches.steps_per_epoch,
+                    "total_steps": batches.total_steps, "epochs": config.epochs,
+                    "new_classes": list(init_meta.get("new_classes", [])), "accumulation": batches.accum,
+                    "start_epoch": progress.epoch, "step": progress.step, "data": data_report,
+                    "device": str(device), "model_config": cfg.to_dict()})
+    settings = StepSettings(batches.accum, config.seed, config.max_steps, config.grad_clip, config.precision == "bf16")
+    t_run, imgs_run, epochs_done = 0.0, 0, progress.epoch
+    for epoch in range(progress.epoch, config.epochs):
+        batches.data.set_epoch(epoch)
+        batches.sampler.set_epoch(epoch)
+        res = train_one_epoch(net, batches.loader, opt, sched, device, epoch, progress.step, settings, info, hooks.on_step)
+        progress.step, t_run, imgs_run = res.step, t_run + res.seconds, imgs_run + res.images
+        epoch_rec: dict[str, Any] = {"epoch": epoch, "steps": res.steps, **res.losses}
+        if validation is not None and info.is_main:
+            v = evaluate(_unwrap(net), validation, cfg.class_names, device, settings.bf16, config.micro_batch)
             epoch_rec["val_map50"] = v["map50"]
             epoch_rec["val"] = v["per_source"]
         barrier(info)
-        history.append(epoch_rec)
-        finished = epoch + 1 if not stopped or n_steps_epoch == steps_per_epoch else epoch
-        epochs_done = finished
-        improved = (config.select == "best-val" and epoch_rec.get("val_map50") is not None
-                    and (best["val_map50"] is None or epoch_rec["val_map50"] > best["val_map50"]))
-        if improved:
-            best = {"rule": config.select, "epoch": epoch, "val_map50": epoch_rec["val_map50"]}
+        progress.history.append(epoch_rec)
+        epochs_done = epoch + 1 if not res.stopped or res.steps == batches.steps_per_epoch else epoch
+        progress.best, improved = update_best(progress.best, config.select, epoch, epoch_rec.get("val_map50"))
         if info.is_main:
-            payload = model_payload(_unwrap(net), cfg, optimizer=opt.state_dict(), scheduler=sched.state_dict(),
-                                    epoch=finished, step=step, config=config_json, init=init_meta,
-                                    best=best if config.select == "best-val" else {"rule": "last", "epoch": epoch},
-                                    history=history)
-            save_checkpoint(last_path, payload)
-            if improved:
-                save_checkpoint(best_path, payload)
-            log.epoch(epoch_rec)
-            log.plot()
-        if on_epoch and info.is_main:
-            on_epoch(epoch_rec)
+            _save_epoch(files, _unwrap(net), cfg, opt, sched, progress, epoch, epochs_done, config_json, config.select, improved)
+        hooks.on_epoch(epoch_rec)
         barrier(info)
-
+        if res.stopped:
+            break
     if teacher is not None:
         teacher.detach()
-    selection: dict[str, Any]
-    if info.is_main:
-        if config.select == "best-val" and best_path.exists():
-            chosen = read_checkpoint(best_path)
-            selection = {"rule": "best-val", "epoch": best["epoch"], "val_map50": best["val_map50"]}
-        else:
-            chosen = read_checkpoint(last_path)
-            selection = {"rule": "last", "epoch": int(chosen["epoch"]) - 1}
-        export = {"format": chosen["format"], "version": chosen["version"], "model_config": chosen["model_config"],
-                  "model": chosen["model"], "training": {"selection": selection, "config": config_json,
-                                                         "history": chosen.get("history", []), "data": data.report.to_dict()}}
-        save_checkpoint(model_path, export)
-        cj = json.loads((out / "config.json").read_text())
-        cj["selection"] = selection
-        write_json_atomic(out / "config.json", cj)
-    else:
-        selection = {}
+    selection = _export(files, config.select, progress.best, config_json, data_report) if info.is_main else {}
     barrier(info)
-    return TrainResult(out, model_path, epochs_done, step,
-                       imgs_run / t_run if t_run > 0 else 0.0, selection, history, data.report.to_dict())
+    return TrainResult(files.out, files.model, epochs_done, progress.step,
+                       imgs_run / t_run if t_run > 0 else 0.0, selection, history=progress.history, data=data_report)

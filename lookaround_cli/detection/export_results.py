@@ -60,7 +60,7 @@ def export_results(dataset: Dataset, name: str, out: Path | str, min_score: floa
     """
     out = Path(out)
     if out.exists() and not overwrite:
-        raise OutputExistsError(f"{out}: exists; choose another file or pass --overwrite")
+        raise OutputExistsError(f"{out}: exists; choose another file or pass `overwrite=True`")
     res = cache_results(dataset, name, min_score, frames)
     write_json_atomic(out, res, indent=None)
     return len(res)

@@ -55,7 +55,7 @@ from lookaround_cli.detection.class_map import ClassMap, normalise_name, synonym
 from lookaround_cli.errors import InputError
 from lookaround_cli.io import coco as coco_io
 from lookaround_cli.io.dataset import Dataset
-from lookaround_cli.mapping.detections import (
+from lookaround_cli.core.detections import (
     PROB_SUM_TOL,
     FrameDetections,
     boxes_from_masks,

@@ -16,11 +16,11 @@ import torch
 from torch import nn
 
 from lookaround_cli.classes import DEFAULT_TASK_CLASSES
+from lookaround_cli.core.detections import FrameDetections
 from lookaround_cli.detection.checkpoint import LoadedWeights, build_from_weights, load_weights
 from lookaround_cli.detection.class_map import ClassMap
 from lookaround_cli.detection.config import InferenceConfig, ModelConfig
 from lookaround_cli.errors import InputError
-from lookaround_cli.mapping.detections import FrameDetections
 
 
 def cpu_has_native_bf16() -> bool:
@@ -42,7 +42,7 @@ def resolve_device(name: str) -> torch.device:
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     dev = torch.device(name)
     if dev.type == "cuda" and not torch.cuda.is_available():
-        raise InputError(f"--device {name}: CUDA is not available on this machine (use --device cpu)")
+        raise InputError(f"inference.device {name}: CUDA is not available on this machine (use inference.device cpu)")
     return dev
 
 
@@ -58,7 +58,7 @@ def resolve_precision(precision: str, device: torch.device, channels_last: bool 
     at IoU >= 0.9 with the same label, scores within 0.03, mAP@50 42.7 vs 42.1).
     """
     if precision not in ("auto", "fp32", "bf16"):
-        raise InputError(f"--precision must be auto, fp32 or bf16, got {precision!r}")
+        raise InputError(f"inference.precision must be auto, fp32 or bf16, got {precision!r}")
     if precision == "auto":
         bf16 = device.type == "cpu" and cpu_has_native_bf16()
     else:

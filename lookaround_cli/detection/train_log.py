@@ -1,9 +1,11 @@
-"""Training metrics: per-step JSONL and CSV, per-epoch JSONL, and a loss-curve PNG."""
+"""Training callbacks: the metrics files (per-step JSONL and CSV, per-epoch JSONL), the loss-curve
+PNG, and progress display."""
 
 from __future__ import annotations
 
 import csv
 import json
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -17,8 +19,80 @@ STEP_COLUMNS = (
 )
 
 
-class MetricsLog:
-    """Appends step and epoch records under ``out_dir`` (``metrics.jsonl``, ``metrics.csv``, ``epochs.jsonl``).
+class TrainCallback:
+    """Hooks :func:`lookaround_cli.detection.engine.train` calls on rank 0; override what you need.
+
+    ``on_start`` gets the run's plan (images, steps_per_epoch, total_steps, epochs, accumulation,
+    start_epoch, step, data report, device, model_config, new_classes); ``on_step`` each optimiser
+    step's record (epoch, step, lr, images, seconds, images_per_s, every loss term); ``on_epoch``
+    each epoch's record (epoch, steps, mean losses, ``val_map50`` and ``val`` when validated), after
+    the epoch's checkpoint is saved.
+    """
+
+    def on_start(self, info: dict[str, Any]) -> None:
+        """The run is about to train."""
+
+    def on_step(self, rec: dict[str, Any]) -> None:
+        """An optimiser step finished."""
+
+    def on_epoch(self, rec: dict[str, Any]) -> None:
+        """An epoch finished (and was validated and saved)."""
+
+
+class ProgressHooks(TrainCallback):
+    """Plain functions as callbacks (progress display); ``on_step`` also gets ``total_steps`` and
+    ``epochs`` from the start record.
+
+    Args:
+        on_start / on_step / on_epoch: called with the records (None: not called).
+    """
+
+    def __init__(self, on_start: Callable[[dict[str, Any]], None] | None = None,
+                 on_step: Callable[[dict[str, Any]], None] | None = None,
+                 on_epoch: Callable[[dict[str, Any]], None] | None = None) -> None:
+        self._start, self._step, self._epoch = on_start, on_step, on_epoch
+        self._plan: dict[str, Any] = {}
+
+    def on_start(self, info: dict[str, Any]) -> None:
+        self._plan = {"total_steps": info["total_steps"], "epochs": info["epochs"]}
+        if self._start is not None:
+            self._start(info)
+
+    def on_step(self, rec: dict[str, Any]) -> None:
+        if self._step is not None:
+            self._step({**rec, **self._plan})
+
+    def on_epoch(self, rec: dict[str, Any]) -> None:
+        if self._epoch is not None:
+            self._epoch(rec)
+
+
+class CallbackList(TrainCallback):
+    """Several callbacks called in order.
+
+    Args:
+        callbacks: the callbacks (empty on non-zero DDP ranks).
+    """
+
+    def __init__(self, callbacks: list[TrainCallback]) -> None:
+        self.callbacks = list(callbacks)
+
+    def on_start(self, info: dict[str, Any]) -> None:
+        for cb in self.callbacks:
+            cb.on_start(info)
+
+    def on_step(self, rec: dict[str, Any]) -> None:
+        for cb in self.callbacks:
+            cb.on_step(rec)
+
+    def on_epoch(self, rec: dict[str, Any]) -> None:
+        for cb in self.callbacks:
+            cb.on_epoch(rec)
+
+
+class MetricsLog(TrainCallback):
+    """Appends step and epoch records under ``out_dir`` (``metrics.jsonl``, ``metrics.csv``,
+    ``epochs.jsonl``) and redraws ``loss_curve.png`` after every epoch.
 
     Args:
         out_dir: the training output folder.
@@ -79,6 +153,13 @@ class MetricsLog:
             return
         with open(self.epochs_path, "a") as f:
             f.write(json.dumps(rec) + "\n")
+
+    def on_step(self, rec: dict[str, Any]) -> None:
+        self.step(rec)
+
+    def on_epoch(self, rec: dict[str, Any]) -> None:
+        self.epoch(rec)
+        self.plot()
 
     def plot(self, path: Path | None = None) -> Path | None:
         """Write the loss-curve PNG (see :func:`plot_metrics`); nothing on non-zero ranks."""

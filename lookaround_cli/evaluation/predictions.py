@@ -7,9 +7,9 @@ from typing import Any
 
 import numpy as np
 
+from lookaround_cli.core.detections import FrameDetections
 from lookaround_cli.detection.class_map import normalise_name
 from lookaround_cli.errors import InputError
-from lookaround_cli.mapping.detections import FrameDetections
 
 
 def image_ids_by_file(gt: dict) -> dict[str, int]:

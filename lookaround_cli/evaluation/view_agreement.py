@@ -24,7 +24,7 @@ For a dataset with ground-truth instance masks that identify objects across fram
   accuracy (detected views whose class is the true class).
 
 The per-object statistics are shared with the label-free score on map instances
-(:mod:`lookaround_cli.evaluation.map_consistency`) through :func:`object_statistics`.
+(:mod:`lookaround_cli.labeling.map_consistency`) through :func:`object_statistics`.
 """
 
 from __future__ import annotations
@@ -40,8 +40,9 @@ from typing import Any
 import numpy as np
 
 from lookaround_cli import __version__
+from lookaround_cli.core.detections import FrameDetections
 from lookaround_cli.errors import InputError, OutputExistsError
-from lookaround_cli.mapping.detections import FrameDetections
+from lookaround_cli.viz.agreement import bin_label
 
 FORMAT = "lookaround-view-agreement"
 VERSION = 1
@@ -153,8 +154,8 @@ def match_frame(gt_masks: np.ndarray, gt_boxes: np.ndarray, dets: FrameDetection
     Returns:
         ``det_index`` (N,) int64 into ``dets`` (-1 = unmatched) and ``iou`` (N,) float64 of the match (0 when none).
     """
+    from lookaround_cli.core.detections import boxes_from_masks
     from lookaround_cli.evaluation.label_quality import box_iou_xywh
-    from lookaround_cli.mapping.detections import boxes_from_masks
 
     keep = np.flatnonzero(dets.scores >= cfg.score_threshold)
     n = len(gt_boxes)
@@ -448,8 +449,8 @@ def collect_views(dataset: Any, source: Any, gt: Any, config: AgreementConfig | 
 
     Args:
         dataset: the :class:`~lookaround_cli.io.dataset.Dataset`.
-        source: a detection source (:mod:`lookaround_cli.labeling.sources`).
-        gt: its :class:`~lookaround_cli.labeling.sources.GroundTruth` (same classes as the source).
+        source: a detection source (:mod:`lookaround_cli.detection.sources`).
+        gt: its :class:`~lookaround_cli.detection.sources.GroundTruth` (same classes as the source).
         config: settings.
         progress: ``progress(done_frames, total_frames)``.
 
@@ -545,7 +546,7 @@ def measure_view_agreement(dataset: Any, detections: Any, config: AgreementConfi
     Args:
         dataset: a :class:`~lookaround_cli.io.dataset.Dataset` or its folder.
         detections: a detection cache name under ``DATASET/detections/``, ``gt``, ``gt-noisy[:SEED]``,
-            or a :class:`~lookaround_cli.labeling.sources.DetectionSource`.
+            or a :class:`~lookaround_cli.detection.sources.DetectionSource`.
         config: settings.
         classes: task classes (default: the detections').
         gt_path: ground-truth COCO file (default: ``DATASET/annotations/ground_truth.json``).
@@ -557,8 +558,8 @@ def measure_view_agreement(dataset: Any, detections: Any, config: AgreementConfi
     Raises:
         InputError: no ground truth, ground truth without object ids, unknown detections.
     """
+    from lookaround_cli.detection.sources import GT_NAMES, GroundTruth, open_source, parse_source_name
     from lookaround_cli.io.dataset import Dataset
-    from lookaround_cli.labeling.sources import GT_NAMES, GroundTruth, open_source, parse_source_name
 
     ds = dataset if isinstance(dataset, Dataset) else Dataset(dataset)
     cfg = (config or AgreementConfig()).validate()
@@ -597,16 +598,6 @@ def _pct(x: float | None) -> str:
 
 def _num(x: float | None, nd: int = 2) -> str:
     return "n/a" if x is None else f"{x:.{nd}f}"
-
-
-def bin_label(lo: float, hi: float | None) -> str:
-    """A bin's name for tables and plots: ``[lo, hi)``, open-ended above; a top edge just over 1 or 180 reads as 1 or 180."""
-    if hi is None or not np.isfinite(hi):
-        return f">= {lo:g}"
-    for top in (1.0, 180.0):
-        if top < hi <= top * 1.001:
-            return f"{lo:g} - {top:g}"
-    return f"{lo:g} - {hi:g}"
 
 
 def markdown_report(doc: dict[str, Any], title: str = "View agreement (the premise measurement)") -> str:
@@ -665,7 +656,7 @@ def check_report_dir(out: Path | str, overwrite: bool, name: str = "agreement.js
     """
     p = Path(out)
     if p.exists() and not p.is_dir():
-        raise OutputExistsError(f"--out {p}: is a file, not a folder; choose another --out")
+        raise OutputExistsError(f"`out` {p}: is a file, not a folder; choose another `out`")
     if p.is_dir() and any(not q.name.startswith(".") for q in p.iterdir()):
         try:
             own = json.loads((p / name).read_text()).get("format") == fmt
@@ -673,9 +664,9 @@ def check_report_dir(out: Path | str, overwrite: bool, name: str = "agreement.js
             own = False
         if not own:
             raise OutputExistsError(f"{p}: holds files that are not a lookaround {fmt} report; "
-                                    "choose another --out (a new or empty folder)")
+                                    "choose another `out` (a new or empty folder)")
         if not overwrite:
-            raise OutputExistsError(f"{p}: output exists (a {fmt} report); choose another --out or pass --overwrite to replace it")
+            raise OutputExistsError(f"{p}: output exists (a {fmt} report); choose another `out` or pass `overwrite=True` to replace it")
     return p
 
 

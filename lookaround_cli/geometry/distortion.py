@@ -46,7 +46,7 @@ class Undistorter:
             self.maps = cv2.fisheye.initUndistortRectifyMap(intr.K, d[:4], np.eye(3), intr.K, size, cv2.CV_32FC1)
         else:
             raise InputError(f"{where}: distortion model {model!r} cannot be removed; rectify the images first "
-                             "(image_proc) or pass --no-undistort if the coefficients can be ignored")
+                             "(image_proc) or pass `undistort=False` if the coefficients can be ignored")
 
     def color(self, img: np.ndarray) -> np.ndarray:
         """(H, W, 3) uint8 -> undistorted, same shape."""

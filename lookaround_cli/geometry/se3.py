@@ -7,7 +7,6 @@ Conventions: ``T_a_b`` maps points expressed in frame ``b`` into frame ``a``
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
 
 def make_transform(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
@@ -49,6 +48,8 @@ def from_quat_trans(quat_xyzw: np.ndarray, translation: np.ndarray) -> np.ndarra
 
 def to_quat_trans(T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Split a (4, 4) transform into quaternion ``(x, y, z, w)`` and translation (3,)."""
+    from scipy.spatial.transform import Rotation  # imported when needed: scipy.spatial costs ~0.15 s of start-up
+
     return Rotation.from_matrix(T[:3, :3]).as_quat(), T[:3, 3].copy()
 
 
@@ -86,6 +87,8 @@ def interpolate(stamps_ns: np.ndarray, transforms: np.ndarray, query_ns: np.ndar
     t0 = stamps_ns[0]
     times = (stamps_ns - t0).astype(np.float64)
     q = (query_ns - t0).astype(np.float64)
+    from scipy.spatial.transform import Rotation, Slerp
+
     slerp = Slerp(times, Rotation.from_matrix(transforms[:, :3, :3]))
     out[:, :3, :3] = slerp(q).as_matrix()
     for axis in range(3):

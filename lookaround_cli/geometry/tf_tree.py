@@ -8,11 +8,68 @@ a lookup outside an edge's sample span fails with a reason. Each frame has at mo
 
 from __future__ import annotations
 
+import math
 from collections import defaultdict
-import numpy as np
-from scipy.spatial.transform import Rotation, Slerp
 
-from lookaround_cli.geometry.se3 import invert
+import numpy as np
+
+from lookaround_cli.geometry.se3 import from_quat_trans, invert
+
+
+Quat = tuple[float, float, float, float]
+
+
+def _quat(T: np.ndarray) -> Quat:
+    """Unit quaternion ``(x, y, z, w)`` of the rotation part of a (4, 4) or (3, 3) matrix.
+
+    Shepperd's method (the largest of ``w``, ``x``, ``y``, ``z`` first, as scipy does), in plain
+    float arithmetic: a TF lookup needs two of these per dynamic edge, and scipy's ``Rotation``
+    costs about 0.1 ms per call.
+    """
+    (m00, m01, m02), (m10, m11, m12), (m20, m21, m22) = T[:3, :3].tolist()
+    tr = m00 + m11 + m22
+    if tr >= m00 and tr >= m11 and tr >= m22:
+        x, y, z, w = m21 - m12, m02 - m20, m10 - m01, 1.0 + tr
+    elif m00 >= m11 and m00 >= m22:
+        x, y, z, w = 1.0 + 2.0 * m00 - tr, m01 + m10, m02 + m20, m21 - m12
+    elif m11 >= m22:
+        x, y, z, w = m01 + m10, 1.0 + 2.0 * m11 - tr, m12 + m21, m02 - m20
+    else:
+        x, y, z, w = m02 + m20, m12 + m21, 1.0 + 2.0 * m22 - tr, m10 - m01
+    n = math.sqrt(x * x + y * y + z * z + w * w)
+    return x / n, y / n, z / n, w / n
+
+
+def _qmul(a: Quat, b: Quat) -> Quat:
+    """Hamilton product ``a * b`` of ``(x, y, z, w)`` quaternions."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    return (aw * bx + ax * bw + ay * bz - az * by, aw * by - ax * bz + ay * bw + az * bx,
+            aw * bz + ax * by - ay * bx + az * bw, aw * bw - ax * bx - ay * by - az * bz)
+
+
+def slerp_quat(q0: Quat, q1: Quat, a: float) -> Quat:
+    """Spherical interpolation from unit quaternion ``q0`` (``a = 0``) to ``q1`` (``a = 1``).
+
+    The shorter way round, as scipy's ``Slerp`` (``q0 * exp(a * log(q0^-1 q1))``, rotation angle of
+    ``q0^-1 q1`` in [0, pi]); the rotations agree with scipy's to about 1e-15.
+
+    Args:
+        q0, q1: ``(x, y, z, w)`` unit quaternions.
+        a: interpolation parameter in [0, 1].
+
+    Returns:
+        The interpolated unit quaternion ``(x, y, z, w)``.
+    """
+    x, y, z, w = _qmul((-q0[0], -q0[1], -q0[2], q0[3]), q1)
+    if w < 0:
+        x, y, z, w = -x, -y, -z, -w
+    s = math.sqrt(x * x + y * y + z * z)  # sin(angle / 2)
+    half = math.atan2(s, w)
+    if s < 1e-300:
+        return q0
+    k = math.sin(a * half) / s
+    return _qmul(q0, (k * x, k * y, k * z, math.cos(a * half)))
 
 
 class TfLookupError(LookupError):
@@ -171,11 +228,7 @@ class TfTree:
         if self.max_gap_ns is not None and t1 - t0 > self.max_gap_ns:
             raise TfLookupError(f"{parent} -> {child}: gap of {(t1 - t0) * 1e-9:.2f} s in its samples around {stamp_ns * 1e-9:.3f} s")
         a = (stamp_ns - t0) / (t1 - t0)
-        out = np.eye(4)
-        rots = Rotation.from_matrix(Ts[i - 1:i + 1, :3, :3])
-        out[:3, :3] = Slerp([0.0, 1.0], rots)([a]).as_matrix()[0]
-        out[:3, 3] = (1 - a) * Ts[i - 1, :3, 3] + a * Ts[i, :3, 3]
-        return out
+        return from_quat_trans(slerp_quat(_quat(Ts[i - 1]), _quat(Ts[i]), a), (1 - a) * Ts[i - 1, :3, 3] + a * Ts[i, :3, 3])
 
     def _to_root(self, frame: str, stamp_ns: int) -> tuple[str, np.ndarray]:
         """``(root, T_root_frame)`` at ``stamp_ns``."""

@@ -77,8 +77,8 @@ def estimate_up_axis(T_world_cam: np.ndarray, where: str = "dataset") -> UpAxis:
     if agreement < MIN_AGREEMENT:
         raise InputError(f"{where}: the world frame is not known to be z-up and the cameras' image rows do not agree on "
                          f"a down direction (agreement {agreement:.2f} < {MIN_AGREEMENT}); are the poses OpenGL-style or "
-                         "world-to-camera (ingest --pose-convention gl / --invert-poses)? Else convert them to a z-up "
-                         "world, or use --method self-training (no map)")
+                         "world-to-camera (`lookaround ingest --pose-convention gl` / `--invert-poses`)? Else convert "
+                         "them to a z-up world, or use `lookaround label --method self-training` (no map)")
     up = -mean_down / agreement
     axis = int(np.argmax(np.abs(up)))
     if np.degrees(np.arccos(min(1.0, abs(float(up[axis]))))) <= SNAP_DEG:

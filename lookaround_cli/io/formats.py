@@ -45,7 +45,7 @@ def detect_format(path: Path | str) -> str:
             if not (path / "metadata.yaml").is_file() and mcaps and _mcap_profile(mcaps[0]) != "ros2":
                 return "mcap"
             return "rosbag2"
-        from lookaround_cli.io.folder_reader import detect_folder_layout
+        from lookaround_cli.io.folder import detect_folder_layout
 
         layout = detect_folder_layout(path)
         if layout == "tum":
@@ -53,7 +53,7 @@ def detect_format(path: Path | str) -> str:
         if layout is not None:
             return "folder"
         raise InputError(f"{path}: folder is not a ROS 2 bag (no metadata.yaml), a TUM RGB-D folder (rgb.txt/depth.txt) "
-                         "or a posed RGB-D folder (colour + depth image folders); pass --format to say what it is")
+                         "or a posed RGB-D folder (colour + depth image folders); pass `fmt` to say what it is")
     head = _head(path)
     if not head and path.is_file():
         raise InputError(f"{path}: file is empty (0 bytes); was the recording interrupted or the copy incomplete?")
@@ -67,7 +67,7 @@ def detect_format(path: Path | str) -> str:
         raise InputError(f"{path}: not a ROS 1 bag (bad header {head[:12]!r}); is the file complete? try `rosbag reindex`")
     if path.suffix in (".mcap", ".db3"):
         raise InputError(f"{path}: file header is not {'MCAP' if path.suffix == '.mcap' else 'SQLite'}; the file is damaged or truncated")
-    raise InputError(f"{path}: unknown input format (expected .bag, .mcap, .db3, a ROS 2 bag folder, a TUM or posed RGB-D folder); pass --format")
+    raise InputError(f"{path}: unknown input format (expected .bag, .mcap, .db3, a ROS 2 bag folder, a TUM or posed RGB-D folder); pass `fmt`")
 
 
 def _mcap_profile(path: Path) -> str:

@@ -1,6 +1,6 @@
 """``lookaround ingest``: any supported input -> canonical dataset (orchestration only).
 
-The per-format work lives in ``log_ingest`` (bags, MCAP) and ``folder_reader`` (TUM and posed
+The per-format work lives in ``log_ingest`` (bags, MCAP) and ``folder`` (TUM and posed
 RGB-D folders); this module detects the format, opens the output atomically, attaches ground
 truth recorded beside a log, records the resolved configuration, and runs the optional pose check.
 """
@@ -33,7 +33,7 @@ class IngestRequest:
         fmt: input format, or None to detect it.
         overrides: topic choices.
         log: log options.
-        folder: folder options (``folder_reader.FolderOptions``) for TUM / posed folders.
+        folder: folder options (``folder.FolderOptions``) for TUM / posed folders.
         overwrite: replace an existing output.
         first_frame, last_frame: folder frame index range (``last_frame`` exclusive).
     """
@@ -130,7 +130,7 @@ def run_ingest(req: IngestRequest, progress: Callable[[int, int], None] | None =
     with DatasetWriter(req.out, overwrite=req.overwrite, rgb_format=req.log.rgb_format,
                        jpeg_quality=req.log.jpeg_quality, source=source_meta) as writer:
         if fmt in FOLDER_FORMATS:
-            from lookaround_cli.io.folder_reader import FolderOptions, ingest_folder
+            from lookaround_cli.io.folder import FolderOptions, ingest_folder
 
             opts = req.folder or FolderOptions()
             if fmt == "tum" and opts.layout == "auto":

@@ -53,7 +53,7 @@ class IngestStats:
         return sum(self.dropped.values())
 
     def add_frame(self, stamp_ns: int, T_world_cam: np.ndarray, depth_m: np.ndarray | None = None,
-                  episode: str | None = None) -> None:
+                  episode: str | None = None, depth_mm: np.ndarray | None = None) -> None:
         """Account for one written frame.
 
         Args:
@@ -61,6 +61,8 @@ class IngestStats:
             T_world_cam: (4, 4) camera-to-world transform.
             depth_m: (H, W) depth in metres (0/NaN invalid), or None.
             episode: episode name; the path length does not bridge episodes.
+            depth_mm: (H, W) uint16 depth in millimetres (0 invalid), instead of ``depth_m``: the
+                same statistics as ``depth_m = depth_mm * float32(1e-3)`` without that copy.
         """
         self.written += 1
         if self.first_stamp_ns is None:
@@ -70,18 +72,30 @@ class IngestStats:
         if self._last_pos is not None and episode == self._last_episode:
             self.path_length_m += float(np.linalg.norm(pos - self._last_pos))
         self._last_pos, self._last_episode = pos.copy(), episode
-        if depth_m is not None:
-            # Every 4th pixel in each direction: statistics at 1/16 of the cost, same answer to the mm
-            # for any real depth image (this runs on the ingest's main thread for every frame).
+        # Every 4th pixel in each direction: statistics at 1/16 of the cost, same answer to the mm
+        # for any real depth image (this runs on the ingest's main thread for every frame).
+        if depth_mm is not None:
+            mm = np.asarray(depth_mm)[::4, ::4]
+            mm = mm[mm > 0]
+            if mm.size:
+                # rint(float32(v) * float32(1e-3) * 1000) == v for every uint16 v, and the scaling is
+                # monotone: the same histogram, minimum and maximum as the metres path
+                self._add_depth(np.bincount(mm), float(np.float32(mm.min()) * np.float32(1e-3)),
+                                float(np.float32(mm.max()) * np.float32(1e-3)))
+        elif depth_m is not None:
             d = np.asarray(depth_m, dtype=np.float32)[::4, ::4]
             d = d[d > 0]  # NaN compares False
             if d.size:
                 mm = np.minimum(np.rint(d * DEPTH_SCALE_MM), 65535).astype(np.int32)
-                h = np.bincount(mm.ravel(), minlength=65536)
-                self._hist = h if self._hist is None else self._hist + h
-                lo, hi = float(d.min()), float(d.max())
-                self.depth_min_m = lo if self.depth_min_m is None else min(self.depth_min_m, lo)
-                self.depth_max_m = hi if self.depth_max_m is None else max(self.depth_max_m, hi)
+                self._add_depth(np.bincount(mm.ravel()), float(d.min()), float(d.max()))
+
+    def _add_depth(self, hist: np.ndarray, lo: float, hi: float) -> None:
+        """Add one frame's millimetre histogram (any length up to 65536) and depth range (m)."""
+        if self._hist is None:
+            self._hist = np.zeros(65536, dtype=np.int64)
+        self._hist[: hist.size] += hist
+        self.depth_min_m = lo if self.depth_min_m is None else min(self.depth_min_m, lo)
+        self.depth_max_m = hi if self.depth_max_m is None else max(self.depth_max_m, hi)
 
     def finish(self) -> Self:
         """Compute the depth median; returns self."""

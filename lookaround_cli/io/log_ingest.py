@@ -7,6 +7,10 @@ The pass reads the chosen colour, depth, camera-info, TF and pose topics in log-
    ``T_world_cam`` by interpolation — never extrapolation — or is dropped with a reason;
 3. frames are decoded, undistorted if needed, encoded in a thread pool and written in order.
 
+Each step is a method of ``_LogIngest`` (the state of one pass): a handler per message type,
+``_resolve`` (step 2), ``_flush`` (step 3) and ``_finish`` (drop counts, warnings, the error
+that explains an empty result).
+
 Memory is bounded by the pairing and pose-wait windows, whatever the log size.
 """
 
@@ -100,7 +104,7 @@ def intrinsics_from_info(info: CameraInfoMsg, where: str) -> Intrinsics:
     try:
         return intr.validate(where)
     except ValueError as e:
-        raise InputError(f"{e}; pass --intrinsics or --fx/--fy/--cx/--cy to give them yourself") from None
+        raise InputError(f"{e}; pass ingest.intrinsics to give them yourself") from None
 
 
 class _PoseResolver:
@@ -160,20 +164,26 @@ class _Pending:
 
 def _encode(c: ImageMsg, d: ImageMsg, und: Undistorter | None, intr: Intrinsics, cfg: LogIngestConfig
             ) -> tuple[bytes, str, bytes, np.ndarray]:
-    """Decode, undistort and encode one pair in a worker thread: (colour bytes, ext, depth PNG, depth m)."""
+    """Decode, undistort and encode one pair in a worker thread.
+
+    Returns:
+        (colour bytes, extension, depth PNG, depth): the depth as (H, W) float32 metres, or as the
+        message's uint16 millimetres when they were written as they are (``16UC1``, no undistortion).
+    """
     rgb = decode_color(c)
     mm = decode_depth_mm(d)  # 16UC1: the PNG is written from the message's millimetres (same bytes)
-    depth = decode_depth(d) if mm is None else mm.astype(np.float32) * np.float32(1e-3)
+    if und is not None and und.needed:
+        mm = None
+    depth = decode_depth(d) if mm is None else mm
     if rgb.shape[:2] != (intr.height, intr.width):
         raise InputError(f"{c.topic}: image is {rgb.shape[1]}x{rgb.shape[0]} but its camera info says {intr.width}x{intr.height}")
     if depth.shape != rgb.shape[:2]:
         raise InputError(
             f"{d.topic}: depth is {depth.shape[1]}x{depth.shape[0]} but colour {c.topic} is {rgb.shape[1]}x{rgb.shape[0]}: "
             "depth is not registered to colour; record aligned depth (e.g. realsense align_depth:=true, "
-            ".../aligned_depth_to_color/image_raw; Azure Kinect depth_to_rgb) or choose it with --depth-topic")
+            ".../aligned_depth_to_color/image_raw; Azure Kinect depth_to_rgb) or choose it with topics.depth")
     if und is not None and und.needed:
         rgb, depth = und.color(rgb), und.depth(depth)
-        mm = None
     ext = cfg.rgb_format
     params = [cv2.IMWRITE_JPEG_QUALITY, cfg.jpeg_quality] if ext == "jpg" else [cv2.IMWRITE_PNG_COMPRESSION, 1]
     ok, buf = cv2.imencode(f".{ext}", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), params)
@@ -204,171 +214,226 @@ def ingest_log(reader: LogReader, topics: list[TopicInfo], choice: TopicChoice, 
         InputError: depth without intrinsics, unregistered depth, TF that never connects, stamps
             from different clocks, or no frame left.
     """
-    by_name = {t.name: t for t in topics}
-    stats = LogIngestStats()
-    tf = TfTree(max_gap_ns=None if cfg.tf_max_gap_s is None else int(cfg.tf_max_gap_s * S))
-    poses = _PoseResolver(choice, cfg, tf)
-    pairer = StampPairer(int(cfg.sync_tolerance_ms * 1e6))
-    read_topics = [choice.rgb, choice.depth, *choice.tf_topics]
-    if choice.info:
-        read_topics.append(choice.info)
-    depth_info_topic = _depth_info_topic(topics, choice)
-    if depth_info_topic:
-        read_topics.append(depth_info_topic)
-    if poses.use_topic:
-        read_topics.append(choice.pose_source)
-    read_topics = list(dict.fromkeys(read_topics))
-    total = sum(by_name[t].count for t in read_topics if t in by_name)
+    return _LogIngest(topics, choice, writer, cfg, episode).run(reader, progress)
 
-    intr: Intrinsics | None = cfg.intrinsics
-    if intr is None and not choice.info:
-        raise InputError(f"depth topic {choice.depth} has no camera info in this log; pass --intrinsics FILE or --fx/--fy/--cx/--cy")
-    if cfg.intrinsics is not None:
-        writer.add_camera("cam0", cfg.intrinsics)
-    und: Undistorter | None = None
-    info_seen: CameraInfoMsg | None = None
-    depth_K_checked = False
+
+class _LogIngest:
+    """The state of one streaming pass and its stages.
+
+    Messages are dispatched by type (:meth:`_on_transform`, :meth:`_on_pose`,
+    :meth:`_on_camera_info`, :meth:`_on_image`); colour/depth pairs wait in ``waiting`` until
+    :meth:`_resolve` can give them a pose, then are encoded in the pool (``inflight``) and written
+    in order by :meth:`_flush`; :meth:`_finish` explains an empty result and collects warnings.
+    """
+
     camera = "cam0"
-    waiting: deque[_Pending] = deque()
-    inflight: deque[tuple[Future, ImageMsg, ImageMsg, np.ndarray]] = deque()
-    first_colour_stamp: int | None = None
-    n_pairs = 0
-    last_log_ns = 0
-    final_failures: Counter[str] = Counter()
-    static_topics = {t.rstrip("/") for t in cfg.static_tf_topics}
-    dynamic_edges: dict[tuple[str, str], list] = {}  # (parent, child) -> [topic, samples]
-    pool = ThreadPoolExecutor(max_workers=max(1, cfg.workers))
-    done = False
 
-    def flush_inflight(limit: int) -> None:
-        while len(inflight) > limit:
-            fut, c, d, T = inflight.popleft()
-            rgb_bytes, ext, depth_png, depth = fut.result()
-            writer.add_frame(rgb_encoded=(rgb_bytes, ext), depth_png=depth_png, T_world_cam=T, stamp_ns=c.stamp_ns,
-                             camera=camera, episode=episode,
-                             extra={"depth_stamp_ns": int(d.stamp_ns)} if d.stamp_ns != c.stamp_ns else None)
-            stats.add_frame(c.stamp_ns, T, depth, episode)
+    def __init__(self, topics: list[TopicInfo], choice: TopicChoice, writer: DatasetWriter, cfg: LogIngestConfig,
+                 episode: str) -> None:
+        self.choice, self.writer, self.cfg, self.episode = choice, writer, cfg, episode
+        self.stats = LogIngestStats()
+        self.tf = TfTree(max_gap_ns=None if cfg.tf_max_gap_s is None else int(cfg.tf_max_gap_s * S))
+        self.poses = _PoseResolver(choice, cfg, self.tf)
+        self.pairer = StampPairer(int(cfg.sync_tolerance_ms * 1e6))
+        self.depth_info_topic = _depth_info_topic(topics, choice)
+        self.read_topics = self._topics_to_read()
+        by_name = {t.name: t for t in topics}
+        self.total = sum(by_name[t].count for t in self.read_topics if t in by_name)
 
-    def resolve(final: bool) -> None:
-        """Give poses to waiting frames whose TF has arrived; drop the hopeless ones."""
-        nonlocal done
-        while waiting and not done:
+        self.intr: Intrinsics | None = cfg.intrinsics
+        if self.intr is None and not choice.info:
+            raise InputError(f"depth topic {choice.depth} has no camera info in this log; pass ingest.intrinsics")
+        if cfg.intrinsics is not None:
+            writer.add_camera(self.camera, cfg.intrinsics)
+        self.und: Undistorter | None = None
+        self.info_seen: CameraInfoMsg | None = None
+        self.depth_K_checked = False
+        self.waiting: deque[_Pending] = deque()
+        self.inflight: deque[tuple[Future, ImageMsg, ImageMsg, np.ndarray]] = deque()
+        self.first_colour_stamp: int | None = None
+        self.n_pairs = 0
+        self.last_log_ns = 0
+        self.final_failures: Counter[str] = Counter()
+        self.static_topics = {t.rstrip("/") for t in cfg.static_tf_topics}
+        self.dynamic_edges: dict[tuple[str, str], list] = {}  # (parent, child) -> [topic, samples]
+        self.pool: ThreadPoolExecutor | None = None
+        self.done = False
+
+    def _topics_to_read(self) -> list[str]:
+        choice = self.choice
+        read_topics = [choice.rgb, choice.depth, *choice.tf_topics]
+        if choice.info:
+            read_topics.append(choice.info)
+        if self.depth_info_topic:
+            read_topics.append(self.depth_info_topic)
+        if self.poses.use_topic:
+            read_topics.append(choice.pose_source)
+        return list(dict.fromkeys(read_topics))
+
+    def run(self, reader: LogReader, progress: Callable[[int, int], None] | None) -> LogIngestStats:
+        """Read the log, write its frames, and return the statistics."""
+        self.pool = ThreadPoolExecutor(max_workers=max(1, self.cfg.workers))
+        try:
+            self._stream(reader, progress)
+        finally:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+        return self._finish()
+
+    def _stream(self, reader: LogReader, progress: Callable[[int, int], None] | None) -> None:
+        n_read = 0
+        for msg in reader.read(self.read_topics):
+            n_read += 1
+            if progress is not None and n_read % 50 == 0:
+                progress(n_read, self.total)
+            self.last_log_ns = max(self.last_log_ns, msg.log_ns)
+            if not self._on_message(msg):
+                continue  # a message that cannot make a waiting frame ready
+            self._resolve(final=False)
+            if self.done:
+                break
+        if not self.done:
+            for c, d in self.pairer.finish():
+                self._on_pair(c, d)
+        self._resolve(final=True)
+        self._flush(limit=0)
+
+    def _on_message(self, msg: object) -> bool:
+        """Dispatch one message; False when waiting frames need not be looked at again."""
+        if isinstance(msg, TransformMsg):
+            self._on_transform(msg)
+        elif isinstance(msg, PoseMsg):
+            if self.poses.use_topic and msg.topic == self.choice.pose_source:
+                self.poses.add_pose(msg)
+        elif isinstance(msg, CameraInfoMsg):
+            return self._on_camera_info(msg)
+        elif isinstance(msg, ImageMsg):
+            return self._on_image(msg)
+        return True
+
+    def _on_transform(self, msg: TransformMsg) -> None:
+        static = msg.static or msg.topic.rstrip("/") in self.static_topics
+        self.tf.add(msg.parent, msg.child, msg.T, msg.stamp_ns, static)
+        if not static:
+            e = self.dynamic_edges.setdefault((msg.parent.lstrip("/"), msg.child.lstrip("/")), [msg.topic, 0])
+            e[1] += 1
+
+    def _on_camera_info(self, msg: CameraInfoMsg) -> bool:
+        """The first colour camera info gives the intrinsics and the undistorter; the depth one is checked."""
+        choice, cfg, stats = self.choice, self.cfg, self.stats
+        if msg.topic == self.depth_info_topic:
+            if self.intr is not None and not self.depth_K_checked:
+                _check_depth_registered(msg, self.intr, choice)
+                self.depth_K_checked = True
+            return False
+        if msg.topic != choice.info or self.info_seen is not None:
+            if self.info_seen is not None and msg.topic == choice.info and list(msg.K) != list(self.info_seen.K):
+                if "camera info changed during the log; the first one is used" not in stats.warnings:
+                    stats.warnings.append("camera info changed during the log; the first one is used")
+            return False
+        self.info_seen = msg
+        if cfg.intrinsics is None:
+            self.intr = intrinsics_from_info(msg, choice.info or "camera info")
+            self.writer.add_camera(self.camera, self.intr)
+        if cfg.undistort:
+            assert self.intr is not None  # given in the config, or just read from this message
+            self.und = Undistorter(self.intr, msg.D, msg.distortion_model, choice.info or "")
+            stats.undistorted = self.und.needed
+        elif any(abs(x) > 1e-9 for x in msg.D):
+            stats.warnings.append(f"{choice.info}: distortion {list(msg.D)} ignored (--no-undistort)")
+        return True
+
+    def _on_image(self, msg: ImageMsg) -> bool:
+        """Colour (inside the --start/--end window) and depth images go to the pairer."""
+        cfg, stats = self.cfg, self.stats
+        if msg.topic == self.choice.rgb:
+            stats.colour_messages += 1
+            if self.first_colour_stamp is None:
+                self.first_colour_stamp = msg.stamp_ns
+            rel = (msg.stamp_ns - self.first_colour_stamp) * 1e-9
+            if cfg.start_s is not None and rel < cfg.start_s:
+                stats.drop("before --start")
+                return False
+            if cfg.end_s is not None and rel > cfg.end_s:
+                stats.drop("after --end")
+                return False
+            pairs = self.pairer.push_colour(msg)
+        else:
+            stats.depth_messages += 1
+            pairs = self.pairer.push_depth(msg)
+        for c, d in pairs:
+            self._on_pair(c, d)
+        if stats.colour_messages == 200 and self.n_pairs == 0:
+            _check_pair_clocks(self.pairer, self.choice)
+        return True
+
+    def _on_pair(self, c: ImageMsg, d: ImageMsg) -> None:
+        self.n_pairs += 1
+        if (self.n_pairs - 1) % max(1, self.cfg.stride):
+            self.stats.drop("skipped by --stride")
+            return
+        self.waiting.append(_Pending(c, d))
+
+    def _resolve(self, final: bool) -> None:
+        """Give poses to waiting frames whose TF has arrived (and send them to encoding); drop the hopeless ones."""
+        cfg, choice, stats, waiting = self.cfg, self.choice, self.stats, self.waiting
+        while waiting and not self.done:
             p = waiting[0]
-            if intr is None:
+            if self.intr is None:
                 if not final:
                     return
-                raise InputError(f"camera info topic {choice.info} has no message; pass --intrinsics or --fx/--fy/--cx/--cy")
+                raise InputError(f"camera info topic {choice.info} has no message; pass ingest.intrinsics")
             cam_frame = (cfg.camera_frame or p.colour.frame_id).lstrip("/")
             if not cam_frame:
-                raise InputError(f"{choice.rgb}: images have an empty header frame_id; pass --camera-frame NAME (the camera's TF frame)")
+                raise InputError(f"{choice.rgb}: images have an empty header frame_id; pass ingest.camera_frame NAME (the camera's TF frame)")
             try:
-                T = poses.lookup(cam_frame, p.colour.stamp_ns)
+                T = self.poses.lookup(cam_frame, p.colour.stamp_ns)
             except TfLookupError as e:
-                waited = (last_log_ns - p.colour.log_ns) * 1e-9
+                waited = (self.last_log_ns - p.colour.log_ns) * 1e-9
                 if e.retry and not final and waited < cfg.tf_wait_s and len(waiting) < 2000:
                     return
                 waiting.popleft()
-                reason = "no pose at the image stamp (TF/pose would need extrapolation or is missing)"
-                stats.drop(reason)
-                final_failures[str(e)] += 1
-                _check_clocks(stats, final_failures, p, tf, poses, cam_frame, choice)
+                stats.drop("no pose at the image stamp (TF/pose would need extrapolation or is missing)")
+                self.final_failures[str(e)] += 1
+                _check_clocks(stats, self.final_failures, p, self.tf, self.poses, cam_frame, choice)
                 continue
             waiting.popleft()
             if not np.all(np.isfinite(T)):
                 stats.drop("non-finite pose")
                 continue
-            stats.world_frame, stats.camera_frame = poses.world_frame(cam_frame), cam_frame
-            fut = pool.submit(_encode, p.colour, p.depth, und, intr, cfg)
-            inflight.append((fut, p.colour, p.depth, T))
-            flush_inflight(limit=2 * max(1, cfg.workers))
-            if cfg.max_frames is not None and stats.written + len(inflight) >= cfg.max_frames:
-                done = True
+            stats.world_frame, stats.camera_frame = self.poses.world_frame(cam_frame), cam_frame
+            assert self.pool is not None  # run() made it
+            fut = self.pool.submit(_encode, p.colour, p.depth, self.und, self.intr, cfg)
+            self.inflight.append((fut, p.colour, p.depth, T))
+            self._flush(limit=2 * max(1, cfg.workers))
+            if cfg.max_frames is not None and stats.written + len(self.inflight) >= cfg.max_frames:
+                self.done = True
 
-    def on_pair(c: ImageMsg, d: ImageMsg) -> None:
-        nonlocal n_pairs
-        n_pairs += 1
-        if (n_pairs - 1) % max(1, cfg.stride):
-            stats.drop("skipped by --stride")
-            return
-        waiting.append(_Pending(c, d))
+    def _flush(self, limit: int) -> None:
+        """Write encoded frames, in order, until at most ``limit`` are still being encoded."""
+        while len(self.inflight) > limit:
+            fut, c, d, T = self.inflight.popleft()
+            rgb_bytes, ext, depth_png, depth = fut.result()
+            self.writer.add_frame(rgb_encoded=(rgb_bytes, ext), depth_png=depth_png, T_world_cam=T, stamp_ns=c.stamp_ns,
+                                  camera=self.camera, episode=self.episode,
+                                  extra={"depth_stamp_ns": int(d.stamp_ns)} if d.stamp_ns != c.stamp_ns else None)
+            if depth.dtype == np.uint16:
+                self.stats.add_frame(c.stamp_ns, T, episode=self.episode, depth_mm=depth)
+            else:
+                self.stats.add_frame(c.stamp_ns, T, depth, self.episode)
 
-    try:
-        n_read = 0
-        for msg in reader.read(read_topics):
-            n_read += 1
-            if progress is not None and n_read % 50 == 0:
-                progress(n_read, total)
-            last_log_ns = max(last_log_ns, msg.log_ns)
-            if isinstance(msg, TransformMsg):
-                static = msg.static or msg.topic.rstrip("/") in static_topics
-                tf.add(msg.parent, msg.child, msg.T, msg.stamp_ns, static)
-                if not static:
-                    e = dynamic_edges.setdefault((msg.parent.lstrip("/"), msg.child.lstrip("/")), [msg.topic, 0])
-                    e[1] += 1
-            elif isinstance(msg, PoseMsg):
-                if poses.use_topic and msg.topic == choice.pose_source:
-                    poses.add_pose(msg)
-            elif isinstance(msg, CameraInfoMsg):
-                if msg.topic == depth_info_topic:
-                    if intr is not None and not depth_K_checked:
-                        _check_depth_registered(msg, intr, choice)
-                        depth_K_checked = True
-                    continue
-                if msg.topic != choice.info or info_seen is not None:
-                    if info_seen is not None and msg.topic == choice.info and list(msg.K) != list(info_seen.K):
-                        if "camera info changed during the log; the first one is used" not in stats.warnings:
-                            stats.warnings.append("camera info changed during the log; the first one is used")
-                    continue
-                info_seen = msg
-                if cfg.intrinsics is None:
-                    intr = intrinsics_from_info(msg, choice.info or "camera info")
-                    writer.add_camera(camera, intr)
-                if cfg.undistort:
-                    assert intr is not None  # given in the config, or just read from this message
-                    und = Undistorter(intr, msg.D, msg.distortion_model, choice.info or "")
-                    stats.undistorted = und.needed
-                elif any(abs(x) > 1e-9 for x in msg.D):
-                    stats.warnings.append(f"{choice.info}: distortion {list(msg.D)} ignored (--no-undistort)")
-            elif isinstance(msg, ImageMsg):
-                if msg.topic == choice.rgb:
-                    stats.colour_messages += 1
-                    if first_colour_stamp is None:
-                        first_colour_stamp = msg.stamp_ns
-                    rel = (msg.stamp_ns - first_colour_stamp) * 1e-9
-                    if cfg.start_s is not None and rel < cfg.start_s:
-                        stats.drop("before --start")
-                        continue
-                    if cfg.end_s is not None and rel > cfg.end_s:
-                        stats.drop("after --end")
-                        continue
-                    pairs = pairer.push_colour(msg)
-                else:
-                    stats.depth_messages += 1
-                    pairs = pairer.push_depth(msg)
-                for c, d in pairs:
-                    on_pair(c, d)
-                if stats.colour_messages == 200 and n_pairs == 0:
-                    _check_pair_clocks(pairer, choice)
-            resolve(final=False)
-            if done:
-                break
-        if not done:
-            for c, d in pairer.finish():
-                on_pair(c, d)
-        resolve(final=True)
-        flush_inflight(limit=0)
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
-    for k, v in pairer.dropped.items():
-        stats.drop(k, v)
-    hint = _static_edge_hint(dynamic_edges, stats, choice)
-    if stats.written == 0:
-        _explain_nothing_written(stats, pairer, final_failures, tf, choice, hint)
-    if hint:
-        stats.warnings.append(hint)
-    if tf.conflicts:
-        stats.warnings.append("TF frames with two parents (the first one kept): " + ", ".join(sorted(tf.conflicts)))
-    return stats.finish()
+    def _finish(self) -> LogIngestStats:
+        """Count the pairer's drops, explain an empty result, and collect the warnings."""
+        stats, tf = self.stats, self.tf
+        for k, v in self.pairer.dropped.items():
+            stats.drop(k, v)
+        hint = _static_edge_hint(self.dynamic_edges, stats, self.choice)
+        if stats.written == 0:
+            _explain_nothing_written(stats, self.pairer, self.final_failures, tf, self.choice, hint)
+        if hint:
+            stats.warnings.append(hint)
+        if tf.conflicts:
+            stats.warnings.append("TF frames with two parents (the first one kept): " + ", ".join(sorted(tf.conflicts)))
+        return stats.finish()
 
 
 def _depth_info_topic(topics: list[TopicInfo], choice: TopicChoice) -> str | None:
@@ -386,7 +451,7 @@ def _check_depth_registered(msg: CameraInfoMsg, intr: Intrinsics, choice: TopicC
         raise InputError(
             f"{choice.depth}: depth camera info ({msg.topic}: {msg.width}x{msg.height}, fx={K[0, 0]:.1f}) differs from colour "
             f"({intr.width}x{intr.height}, fx={intr.fx:.1f}): depth is not registered to colour; record aligned depth "
-            "(realsense align_depth:=true, Azure Kinect depth_to_rgb, ZED depth_registered) or pick it with --depth-topic")
+            "(realsense align_depth:=true, Azure Kinect depth_to_rgb, ZED depth_registered) or pick it with topics.depth")
 
 
 def _check_pair_clocks(pairer: StampPairer, choice: TopicChoice) -> None:
@@ -395,7 +460,7 @@ def _check_pair_clocks(pairer: StampPairer, choice: TopicChoice) -> None:
         if abs(off) > 1.0:
             raise InputError(
                 f"{choice.rgb} and {choice.depth}: header stamps differ by {off:+.1f} s, they come from different clocks "
-                "(sim time vs wall time?); fix the recording or raise --sync-tolerance if this is intended")
+                "(sim time vs wall time?); fix the recording or raise ingest.sync_tolerance_ms if this is intended")
 
 
 def _check_clocks(stats: LogIngestStats, failures: Counter, p: _Pending, tf: TfTree, poses: _PoseResolver,
@@ -441,15 +506,15 @@ def _static_edge_hint(edges: dict[tuple[str, str], list], stats: LogIngestStats,
 def _explain_nothing_written(stats: LogIngestStats, pairer: StampPairer, failures: Counter, tf: TfTree,
                              choice: TopicChoice, hint: str | None = None) -> None:
     if stats.colour_messages == 0:
-        raise InputError(f"{choice.rgb}: no colour message in the selected window (--start/--end?)")
+        raise InputError(f"{choice.rgb}: no colour message in the selected window (ingest.start_s/ingest.end_s?)")
     if stats.depth_messages == 0:
         raise InputError(f"{choice.depth}: no depth message in this log")
     if not any(k.startswith("no pose") for k in stats.dropped):
         _check_pair_clocks(pairer, choice)
         raise InputError(f"no colour image of {choice.rgb} has a depth image of {choice.depth} within the sync tolerance; "
-                         "raise --sync-tolerance (ms) if the cameras are not hardware-synchronised")
+                         "raise ingest.sync_tolerance_ms (ms) if the cameras are not hardware-synchronised")
     reason = failures.most_common(1)[0][0] if failures else "unknown"
     if hint:
         raise InputError(f"no frame got a pose: {hint}")
-    raise InputError(f"no frame got a pose ({reason}); TF trees: {tf.describe() or 'none'}; choose --fixed-frame, "
-                     "--camera-frame or --pose-source")
+    raise InputError(f"no frame got a pose ({reason}); TF trees: {tf.describe() or 'none'}; choose ingest.fixed_frame, "
+                     "ingest.camera_frame or topics.pose_source")

@@ -105,7 +105,7 @@ def _inside(a: Path, b: Path) -> bool:
     return a == b or b in a.parents
 
 
-def check_not_input(out: Path | str, inputs: Iterable[Path | str | None], what: str = "--out",
+def check_not_input(out: Path | str, inputs: Iterable[Path | str | None], what: str = "`out`",
                     inside_ok: Iterable[Path | str | None] = ()) -> Path:
     """Refuse an output that is, contains or lies inside one of the inputs.
 
@@ -113,7 +113,8 @@ def check_not_input(out: Path | str, inputs: Iterable[Path | str | None], what: 
         out: the output file or folder (relative to the working directory).
         inputs: the files and folders the command reads (None entries and paths that do not exist
             are skipped).
-        what: how the output is named in the message (an option such as ``--out``).
+        what: how the output is named in the message (an argument such as ``` `out` ```, which
+            the CLI shows as its flag, or a flag such as ``--artefacts``).
         inside_ok: inputs (datasets) whose layout has places for this output inside them.
 
     Returns:
@@ -137,7 +138,7 @@ def check_not_input(out: Path | str, inputs: Iterable[Path | str | None], what: 
     return o
 
 
-def prepare_output_dir(out: Path | str, overwrite: bool, kinds: Sequence[str], what: str = "--out",
+def prepare_output_dir(out: Path | str, overwrite: bool, kinds: Sequence[str], what: str = "`out`",
                        inputs: Iterable[Path | str | None] = (), inside_ok: Iterable[Path | str | None] = (),
                        replace_own: bool = False) -> Path:
     """Check that the output folder ``out`` may be written (or replaced), before any work.
@@ -172,14 +173,14 @@ def prepare_output_dir(out: Path | str, overwrite: bool, kinds: Sequence[str], w
     if kind is not None and kind in kinds:
         if overwrite or replace_own:
             return p
-        raise OutputExistsError(f"{p}: output exists ({KINDS[kind][0]}); choose another {what} or pass --overwrite to replace it")
+        raise OutputExistsError(f"{p}: output exists ({KINDS[kind][0]}); choose another {what} or pass `overwrite=True` to replace it")
     wanted = " or ".join(KINDS[k][0] for k in kinds)
     found = f"holds {KINDS[kind][0]}, not {wanted}" if kind else f"holds files no lookaround command wrote (not {wanted})"
     raise OutputExistsError(f"{p}: {found}; refusing to {'replace' if overwrite else 'write into'} it: "
                             f"choose another {what} (a new or empty folder)")
 
 
-def prepare_output_file(out: Path | str, overwrite: bool, what: str = "--out",
+def prepare_output_file(out: Path | str, overwrite: bool, what: str = "`out`",
                         inputs: Iterable[Path | str | None] = (), inside_ok: Iterable[Path | str | None] = ()) -> Path:
     """Check that the output file ``out`` may be written: not an input, not a folder, not there unless ``overwrite``.
 
@@ -192,5 +193,5 @@ def prepare_output_file(out: Path | str, overwrite: bool, what: str = "--out",
     if p.is_dir():
         raise InputError(f"{what} {p}: is a folder; name a file (e.g. {p / 'labels.json'})")
     if p.exists() and not overwrite:
-        raise OutputExistsError(f"{p}: output exists; choose another {what} or pass --overwrite")
+        raise OutputExistsError(f"{p}: output exists; choose another {what} or pass `overwrite=True`")
     return p

@@ -294,7 +294,7 @@ class RosbagReader:
         profile = _mcap_profile(path)
         if profile is not None and profile != "ros2":
             raise NotRos2Mcap(f"{path}: MCAP profile is {profile!r}, not 'ros2' (a Foxglove MCAP?); "
-                              "read it with the Foxglove MCAP reader (--format mcap)")
+                              "read it with the Foxglove MCAP reader (`fmt` mcap)")
 
     def _openable(self, files: list[tuple[Path, str]]) -> list[Path]:
         """Paths rosbags can open: files with the suffix it expects, via symlinks when needed."""

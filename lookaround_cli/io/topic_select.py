@@ -60,7 +60,14 @@ class TopicChoice:
 
 @dataclass
 class TopicOverrides:
-    """User overrides (CLI options or a topic-map file; CLI wins)."""
+    """User overrides (CLI options or a topic-map file; CLI wins).
+
+    Attributes:
+        rgb: colour image topic (None: chosen from the log).
+        depth: depth image topic, registered to colour (None: chosen from the log).
+        info: camera info topic of the colour camera (None: chosen from the log).
+        pose_source: ``"tf"`` or an Odometry / PoseStamped topic (None: chosen from the log).
+    """
 
     rgb: str | None = None
     depth: str | None = None
@@ -182,24 +189,24 @@ def choose_topics(topics: list[TopicInfo], overrides: TopicOverrides | None = No
 
     # Colour
     if ov.rgb:
-        rgb = need(ov.rgb, "--rgb-topic")
+        rgb = need(ov.rgb, "topics.rgb")
         notes.append(f"colour {rgb.name}: chosen by the user")
     else:
         colour = [t for t in images if is_color_topic(t)]
         if not colour:
-            raise InputError(f"{source}: no colour image topic (found only: {', '.join(t.name + ' [' + (t.encoding or '?') + ']' for t in images)}); pass --rgb-topic")
+            raise InputError(f"{source}: no colour image topic (found only: {', '.join(t.name + ' [' + (t.encoding or '?') + ']' for t in images)}); pass topics.rgb")
         # Prefer raw over a compressed copy of the same stream.
-        rgb = _pick(colour, lambda t: _score(t.name, _COLOR_HINTS) + (1 if t.kind == KIND_IMAGE else 0), "colour", "--rgb-topic")
+        rgb = _pick(colour, lambda t: _score(t.name, _COLOR_HINTS) + (1 if t.kind == KIND_IMAGE else 0), "colour", "topics.rgb")
         notes.append(f"colour {rgb.name}: {rgb.msgtype} {rgb.encoding or ''}".rstrip())
 
     # Depth: registered to colour (same size) preferred.
     if ov.depth:
-        depth = need(ov.depth, "--depth-topic")
+        depth = need(ov.depth, "topics.depth")
         notes.append(f"depth {depth.name}: chosen by the user")
     else:
         dcands = [t for t in images if is_depth_topic(t) and t.name != rgb.name]
         if not dcands:
-            raise InputError(f"{source}: no depth image topic (16UC1, 32FC1 or compressedDepth); pass --depth-topic if depth is published under another encoding")
+            raise InputError(f"{source}: no depth image topic (16UC1, 32FC1 or compressedDepth); pass topics.depth if depth is published under another encoding")
 
         def dscore(t: TopicInfo) -> int:
             s = _score(t.name, _DEPTH_HINTS) + (1 if t.kind == KIND_IMAGE else 0)
@@ -209,14 +216,14 @@ def choose_topics(topics: list[TopicInfo], overrides: TopicOverrides | None = No
                 s += 1
             return s
 
-        depth = _pick(dcands, dscore, "depth", "--depth-topic")
+        depth = _pick(dcands, dscore, "depth", "topics.depth")
         notes.append(f"depth {depth.name}: {depth.msgtype} {depth.encoding or ''}".rstrip())
 
     # Camera info: the one in the colour topic's namespace.
     infos = [t for t in topics if t.kind == KIND_CAMERA_INFO and t.count > 0]
     info: TopicInfo | None
     if ov.info:
-        info = need(ov.info, "--info-topic")
+        info = need(ov.info, "topics.info")
         notes.append(f"camera info {info.name}: chosen by the user")
     elif infos:
         ns = _namespace(rgb.name)
@@ -234,7 +241,7 @@ def choose_topics(topics: list[TopicInfo], overrides: TopicOverrides | None = No
                 s += 2
             return s + _score(t.name, _COLOR_HINTS)
 
-        info = _pick(infos, iscore, "camera-info", "--info-topic")
+        info = _pick(infos, iscore, "camera-info", "topics.info")
         notes.append(f"camera info {info.name}")
     else:
         info = None
@@ -244,20 +251,20 @@ def choose_topics(topics: list[TopicInfo], overrides: TopicOverrides | None = No
     has_dynamic_tf = any(t.kind == KIND_TF and t.count > 0 for t in topics)
     poses = [t for t in topics if t.kind in (KIND_ODOMETRY, KIND_POSE) and t.count > 0]
     if ov.pose_source and ov.pose_source not in ("tf", "auto"):
-        pose = need(ov.pose_source, "--pose-source")
+        pose = need(ov.pose_source, "topics.pose_source")
         if pose.kind not in (KIND_ODOMETRY, KIND_POSE):
-            raise InputError(f"{source}: --pose-source {pose.name} is a {pose.msgtype}, not Odometry/PoseStamped; use 'tf' or a pose topic")
+            raise InputError(f"{source}: topics.pose_source {pose.name} is a {pose.msgtype}, not Odometry/PoseStamped; use 'tf' or a pose topic")
         pose_source = pose.name
         notes.append(f"poses from {pose.name} ({pose.msgtype}) + static TF to the camera")
     elif ov.pose_source == "tf" or has_dynamic_tf:
         if not tf_topics:
-            raise InputError(f"{source}: --pose-source tf but the log has no /tf or /tf_static messages")
+            raise InputError(f"{source}: topics.pose_source tf but the log has no /tf or /tf_static messages")
         pose_source = "tf"
         notes.append(f"poses from TF ({', '.join(tf_topics)})")
     elif poses:
-        pose = _pick(poses, lambda t: _score(t.name, _POSE_HINTS) + (1 if t.kind == KIND_ODOMETRY else 0), "pose", "--pose-source")
+        pose = _pick(poses, lambda t: _score(t.name, _POSE_HINTS) + (1 if t.kind == KIND_ODOMETRY else 0), "pose", "topics.pose_source")
         pose_source = pose.name
         notes.append(f"poses from {pose.name} ({pose.msgtype}) + static TF to the camera")
     else:
-        raise InputError(f"{source}: no pose source (no /tf, nav_msgs/Odometry or geometry_msgs/PoseStamped); record TF or odometry, or pass --pose-source")
+        raise InputError(f"{source}: no pose source (no /tf, nav_msgs/Odometry or geometry_msgs/PoseStamped); record TF or odometry, or pass topics.pose_source")
     return TopicChoice(rgb.name, depth.name, info.name if info else None, pose_source, tf_topics, notes)

@@ -24,10 +24,10 @@ from typing import Any
 
 import numpy as np
 
+from lookaround_cli.core.detections import FrameDetections
 from lookaround_cli.io import coco as coco_io
 from lookaround_cli.labeling.projection import FrameProjection
 from lookaround_cli.labeling.rle import label_image_rles
-from lookaround_cli.mapping.detections import FrameDetections
 
 #: Decimal places of ``class_probs`` and ``score`` in the JSON.
 PROB_DECIMALS = 6

@@ -9,14 +9,20 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from lookaround_cli.classes import DEFAULT_TASK_CLASSES
 from lookaround_cli.errors import InputError
+from lookaround_cli.labeling.methods.registry import DEFAULT_METHOD, get_method, method_names
 from lookaround_cli.mapping.config import MapConfig
 
-Method = Literal["reconciliation", "seal", "self-training"]
-METHODS: tuple[str, ...] = ("reconciliation", "seal", "self-training")
+if TYPE_CHECKING:
+    from lookaround_cli.labeling.methods.base import LabelMethod
+
+#: A labelling method's name (:func:`lookaround_cli.labeling.methods.registry.method_names`).
+Method = str
+#: The bundled methods' names (methods registered later are in ``method_names()``).
+METHODS: tuple[str, ...] = method_names()
 #: Image area the ``min_area`` default refers to (640x480 px).
 REFERENCE_PIXELS = 640 * 480
 
@@ -26,13 +32,14 @@ class LabelConfig:
     """Parameters of projection, filtering and output of the pseudo-labels.
 
     Attributes:
-        method: ``"reconciliation"`` (ours: 3D-consistent labels with soft targets, the
+        method: the labelling method's name (:mod:`lookaround_cli.labeling.methods.registry`):
+            ``"reconciliation"`` (ours: 3D-consistent labels with soft targets, the
             instances' consistent probabilities), ``"seal"`` (SEAL's perception module: the same
             3D-consistent masks, boxes, classes and instance ids, but ``class_probs`` one-hot on
             the voxel class, i.e. no soft targets) or ``"self-training"`` (the detector's own
             detections above ``self_training_threshold``, no map; ``class_probs`` one-hot on the
             detected class and one fresh ``instance_id`` per detection, so neither soft targets
-            nor cross-view positives exist).
+            nor cross-view positives exist), or a method added to the registry.
         classes: task class names, label order 1..K (index 0 = background). None (default): the
             detections' own classes (the paper's six for ``gt`` sources).
         map: voxel map, instance and top-down map parameters.
@@ -105,7 +112,7 @@ class LabelConfig:
         artefacts: write the PLY, PNG and voxel-map artefacts.
     """
 
-    method: Method = "reconciliation"
+    method: Method = DEFAULT_METHOD
     classes: tuple[str, ...] | None = None
     map: MapConfig = field(default_factory=MapConfig)
     map_per: Literal["episode", "dataset"] = "episode"
@@ -132,8 +139,7 @@ class LabelConfig:
     artefacts: bool = True
 
     def __post_init__(self) -> None:
-        if self.method not in METHODS:
-            raise InputError(f"method must be one of {', '.join(METHODS)}, got {self.method!r}")
+        get_method(self.method)  # raises InputError naming the known methods
         if self.classes is not None and not self.classes:
             raise InputError("classes: need at least one task class")
         if self.map_per not in ("episode", "dataset"):
@@ -176,14 +182,19 @@ class LabelConfig:
         return len(self.classes or DEFAULT_TASK_CLASSES)
 
     @property
+    def label_method(self) -> LabelMethod:
+        """The method object of :attr:`method` (from the registry)."""
+        return get_method(self.method)
+
+    @property
     def uses_map(self) -> bool:
-        """Whether the method builds the voxel map (all but self-training)."""
-        return self.method != "self-training"
+        """Whether the method builds the voxel map (all bundled ones but self-training)."""
+        return self.label_method.uses_map
 
     @property
     def soft_targets(self) -> bool:
-        """Whether ``class_probs`` carry soft targets (reconciliation only)."""
-        return self.method == "reconciliation"
+        """Whether ``class_probs`` carry soft targets (reconciliation only, of the bundled ones)."""
+        return self.label_method.soft_targets
 
     def min_area_px(self, height: int, width: int) -> float:
         """The area threshold (px) for an image of ``height`` x ``width``."""
@@ -196,47 +207,6 @@ class LabelConfig:
         d["classes"] = None if self.classes is None else list(self.classes)
         d["noise"] = dict(self.noise)
         return d
-
-    @staticmethod
-    def from_dict(d: dict[str, Any], where: str = "label config") -> "LabelConfig":
-        """Build from a dict (keys with ``-`` or ``_``; ``map`` a nested table).
-
-        Raises:
-            InputError: unknown keys or invalid values, naming ``where``.
-        """
-        return LabelConfig().updated(d, where)
-
-    def updated(self, d: dict[str, Any], where: str = "label config") -> "LabelConfig":
-        """A copy with the values of ``d`` set (``map`` merged into the current map config).
-
-        Raises:
-            InputError: unknown keys or invalid values, naming ``where``.
-        """
-        d = {str(k).replace("-", "_"): v for k, v in d.items()}
-        names = {f.name for f in dataclasses.fields(LabelConfig)}
-        unknown = sorted(set(d) - names)
-        if unknown:
-            raise InputError(f"{where}: unknown option(s) {', '.join(unknown)} (known: {', '.join(sorted(names))})")
-        changes = dict(d)
-        if "map" in changes:
-            m = changes["map"]
-            if isinstance(m, MapConfig):
-                pass
-            elif isinstance(m, dict):
-                merged = self.map.to_dict()
-                merged.update({str(k).replace("-", "_"): v for k, v in m.items()})
-                try:
-                    changes["map"] = MapConfig.from_dict(merged)
-                except (ValueError, TypeError) as e:
-                    raise InputError(f"{where}: [map] {e}") from None
-            else:
-                raise InputError(f"{where}: map must be a table of voxel map options")
-        if changes.get("classes") is not None:
-            changes["classes"] = tuple(str(c) for c in changes["classes"])
-        try:
-            return dataclasses.replace(self, **changes)
-        except TypeError as e:
-            raise InputError(f"{where}: {e}") from None
 
 
 def load_label_config(path: Any, base: LabelConfig | None = None) -> LabelConfig:
@@ -253,6 +223,7 @@ def load_label_config(path: Any, base: LabelConfig | None = None) -> LabelConfig
         InputError: unreadable file, unknown keys, invalid values.
     """
     from lookaround_cli.config_file import load_config_file
+    from lookaround_cli.config_override import override
 
     base = base or LabelConfig()
     if path is None:
@@ -268,4 +239,4 @@ def load_label_config(path: Any, base: LabelConfig | None = None) -> LabelConfig
         values.update(data)
     if isinstance(data.get("map"), dict):
         values["map"] = {**values.get("map", {}), **data["map"]}
-    return base.updated(values, str(path))
+    return override(base, values, str(path))

@@ -22,18 +22,16 @@ mask hits (the same pixels as the map: eroded, in depth range, outliers removed)
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from lookaround_cli.core.detections import FrameDetections
 from lookaround_cli.geometry.camera import Intrinsics
-from lookaround_cli.mapping.config import MapConfig
-from lookaround_cli.mapping.detections import FrameDetections
-from lookaround_cli.mapping.instances import Instances
-from lookaround_cli.mapping.voxel_map import PROB_SCALE, SemanticVoxelMap, mask_points, pack_keys, unpack_keys, world_points
+from lookaround_cli.mapping.config import ClassRule, MapConfig
+from lookaround_cli.mapping.instances import HALF_26, Instances, instances_from_rows
+from lookaround_cli.mapping.voxel_map import SemanticVoxelMap, mask_points, pack_keys, unpack_keys, world_points
 
-# Half of the 26-neighbourhood (with the negatives, all of it).
-_HALF_26 = np.array([(a, b, c) for a in (-1, 0, 1) for b in (-1, 0, 1) for c in (-1, 0, 1) if (a, b, c) > (0, 0, 0)], np.int64)
 
 
 class CoDetections:
@@ -70,7 +68,7 @@ class CoDetections:
             k = cfg.erosion_kernel
             if k > 1:
                 k = -(-k // stride)
-                cfg = cfg.with_(erosion_kernel=k + 1 - k % 2)
+                cfg = replace(cfg, erosion_kernel=k + 1 - k % 2)
         pix, det, z = mask_points(depth, intr, dets, cfg)
         if pix.size:
             counts = np.bincount(det, minlength=n)
@@ -113,7 +111,7 @@ def touching_pairs(inst: Instances) -> np.ndarray:
     ijk = unpack_keys(inst.voxel_keys)
     own = inst.voxel_instance()
     pairs = []
-    for off in _HALF_26:
+    for off in HALF_26:
         other = inst.instance_of(pack_keys(ijk + off))
         hit = (other >= 0) & (other != own)
         if hit.any():
@@ -219,15 +217,18 @@ def codetection_groups(inst: Instances, keys: np.ndarray, det: np.ndarray, min_s
     return Consolidation(groups.astype(np.int64), merges, coverage)
 
 
-def merge_instances(vmap: SemanticVoxelMap, inst: Instances, groups: np.ndarray, rule: str = "mean") -> Instances:
+def merge_instances(vmap: SemanticVoxelMap, inst: Instances, groups: np.ndarray, rule: ClassRule = "mean") -> Instances:
     """Instances whose members are merged by ``groups`` (old instance -> new instance).
 
     Args:
         vmap: the map the instances come from.
         inst: the instances.
         groups: (U,) new instance of each old one (0..U'-1).
-        rule: class of a merged instance: ``"mean"`` (argmax of the mean probabilities over
-            object classes) or ``"max"`` (the object class with the highest single probability).
+        rule: class of a merged instance, the voxel class rule over all of its voxels
+            (:func:`~lookaround_cli.mapping.voxel_map.classify_voxels`): ``"mean"`` (argmax of the
+            mean probabilities) or ``"max"`` (the class with the highest single probability); over
+            object classes only unless the map's ``rule_includes_background``, when background
+            may win and the merged instance is dropped.
 
     Returns:
         The merged instances, in canonical order (by smallest voxel key); unmerged ones unchanged.
@@ -243,23 +244,7 @@ def merge_instances(vmap: SemanticVoxelMap, inst: Instances, groups: np.ndarray,
     rank[np.argsort(first_key, kind="stable")] = np.arange(first_key.size)
     nid = rank[new_of_voxel]
     order = np.lexsort((inst.voxel_keys, nid))
-    keys, nid = inst.voxel_keys[order], nid[order]
-    rows = vmap.lookup(keys)
-    voxel_count = np.bincount(nid)
-    offsets = np.concatenate([[0], np.cumsum(voxel_count)]).astype(np.int64)
-    starts = offsets[:-1]
-    obs = np.add.reduceat(v.counts[rows], starts)
-    psum = np.add.reduceat(v.prob_fixed[rows].astype(np.float64), starts, axis=0) / PROB_SCALE
-    mean_probs = psum / np.maximum(obs, 1)[:, None]
-    if rule == "max":
-        score = np.maximum.reduceat(v.prob_max[rows], starts, axis=0)[:, 1:]
-    else:
-        score = mean_probs[:, 1:]
-    classes = np.argmax(score, axis=1).astype(np.int64) + 1
-    ijk = v.ijk[rows]
-    vs = inst.voxel_size
-    return Instances(classes=classes, mean_probs=mean_probs, obs_count=obs, voxel_count=voxel_count.astype(np.int64),
-                     aabb_min=np.minimum.reduceat(ijk, starts, axis=0) * vs,
-                     aabb_max=(np.maximum.reduceat(ijk, starts, axis=0) + 1) * vs,
-                     centroid=np.add.reduceat(v.centres[rows], starts, axis=0) / voxel_count[:, None],
-                     voxel_keys=keys, offsets=offsets, voxel_size=vs)
+    merged = instances_from_rows(v, vmap.lookup(inst.voxel_keys[order]), np.bincount(nid[order]), inst.voxel_size,
+                                 rule=rule, include_background=vmap.config.rule_includes_background)
+    # With ``rule_includes_background`` a merged instance can be background as a whole: it is none.
+    return merged if merged.classes.all() else merged.subset(merged.classes > 0)

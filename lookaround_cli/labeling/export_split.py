@@ -81,7 +81,7 @@ def staging_dir(out: Path, overwrite: bool, dataset_root: Path, kind: str) -> Pa
     from lookaround_cli.io.atomic import write_json_atomic
     from lookaround_cli.io.output_dir import prepare_output_dir
 
-    prepare_output_dir(out, overwrite, ("export",), what="--export-dir", inputs=(dataset_root,),
+    prepare_output_dir(out, overwrite, ("export",), what="`export_dir`", inputs=(dataset_root,),
                        inside_ok=(dataset_root,))
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))

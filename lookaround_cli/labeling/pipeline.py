@@ -1,21 +1,28 @@
 """``lookaround label``: detections -> voxel map -> instances -> pseudo-labels (COCO JSON).
 
-For the map methods (``reconciliation``, ``seal``), per map group (an episode, or the whole
-dataset with ``map_per = "dataset"``):
+The method of ``LabelConfig.method`` (a :class:`~lookaround_cli.labeling.methods.base.LabelMethod`
+from :mod:`lookaround_cli.labeling.methods.registry`) says whether a map is built, which detections
+count and how a frame is annotated. For the map methods (``reconciliation``, ``seal``), per map
+group (an episode, or the whole dataset with ``map_per = "dataset"``), in stages over the group's
+:class:`_GroupState`:
 
-1. every frame's detections go into a :class:`SemanticVoxelMap` (one pass over the frames);
-2. the map's 26-connected same-class components are the 3D instances; each gets a dataset-wide
-   id (the groups' instances are numbered one after the other), its consistent probabilities and
-   its disagreement (entropy);
-3. every instance is projected into every frame of the group with the occlusion test
-   (:mod:`lookaround_cli.labeling.projection`), so frames where the detector saw nothing get
-   labels too (a second pass).
+1. :func:`_map_pass`: every frame's detections go into a :class:`SemanticVoxelMap`;
+2. :func:`_instances`: the map's 26-connected same-class components are the 3D instances (merged
+   by co-detection when configured); each later gets a dataset-wide id (the groups' instances are
+   numbered one after the other), its consistent probabilities and its disagreement (entropy);
+3. :func:`_view_support_filter`: instances seen with a detection in too few of the frames they
+   project into are dropped;
+4. :func:`_label_frames`: every instance is projected into every frame of the group with the
+   occlusion test (:mod:`lookaround_cli.labeling.projection`), so frames where the detector saw
+   nothing get labels too, and the method annotates each frame;
+5. :func:`_group_artefacts`: the group's files to look at.
 
-``self-training`` keeps the detections above a score threshold (one pass, no map).
-
-The output is one COCO file, written atomically, whose ``info`` records the tool version, the
-method, the detection source and the resolved configuration; a summary (also in the file) and
-artefacts to look at (PLY, PNG, optional rerun recording) come with it.
+A method without map (``self-training``) annotates each frame from its own detections
+(:func:`_detection_group`). Then the ignore regions, the summary with the quality numbers
+(:func:`_summarise`, :func:`_quality`) and the outputs (:func:`_write_outputs`): one COCO file,
+written atomically, whose ``info`` records the tool version, the method, the detection source and
+the resolved configuration; a summary (also in the file) and artefacts to look at (PLY, PNG,
+optional rerun recording) come with it.
 """
 
 from __future__ import annotations
@@ -23,7 +30,8 @@ from __future__ import annotations
 import dataclasses
 import datetime as _dt
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, cast
@@ -31,18 +39,22 @@ from typing import Any, cast
 import numpy as np
 
 from lookaround_cli import __version__
+from lookaround_cli.config_override import override
+from lookaround_cli.core.detections import FrameDetections, boxes_from_masks
+from lookaround_cli.detection.sources import GT_NAMES, DetectionSource, GroundTruth, open_source, parse_source_name
 from lookaround_cli.errors import InputError, OutputExistsError
 from lookaround_cli.io import coco as coco_io
 from lookaround_cli.io.atomic import write_json_atomic
 from lookaround_cli.io.dataset import Dataset
-from lookaround_cli.labeling.annotate import detection_annotations, ignore_annotations, projection_annotations
+from lookaround_cli.labeling.annotate import ignore_annotations
+from lookaround_cli.labeling.artefacts import (label_samples, map_artefacts, occupancy_grid, record_frame, safe_name,
+                                               sample_pictures)
 from lookaround_cli.labeling.config import LabelConfig
 from lookaround_cli.labeling.consolidate import CoDetections, codetection_groups, merge_instances
+from lookaround_cli.labeling.methods.base import LabelMethod
 from lookaround_cli.labeling.projection import FrameProjection, RenderSet, project_frame
-from lookaround_cli.labeling.sources import GT_NAMES, DetectionSource, GroundTruth, open_source, parse_source_name
 from lookaround_cli.labeling.summary import LabelSummary
 from lookaround_cli.labeling.support import ViewSupport
-from lookaround_cli.mapping.detections import FrameDetections, boxes_from_masks
 from lookaround_cli.mapping.disagreement import instance_disagreement, topdown_disagreement
 from lookaround_cli.mapping.instances import Instances, extract_instances
 from lookaround_cli.mapping.voxel_map import SemanticVoxelMap
@@ -66,12 +78,12 @@ class GroupResult:
     Attributes:
         name: group name.
         frames: its frame indices.
-        vmap: its voxel map (None for self-training).
-        instances: its instances (None for self-training).
+        vmap: its voxel map (None for a method without map).
+        instances: its instances (None for a method without map).
         disagreement: (U,) instance entropies (nats).
         id_offset: dataset-wide id of the group's instance 0.
         reward: total of the top-down disagreement map.
-        floor_z: estimated floor height (m, world z; None for self-training).
+        floor_z: estimated floor height (m, world z; None for a method without map).
         view_support: (U,) view support of the kept instances (None when not computed; see
             :mod:`lookaround_cli.labeling.support`).
         artefacts: name -> file.
@@ -136,10 +148,6 @@ def default_artefacts_dir(dataset: Dataset, out: Path) -> Path:
         return out.parent / f"{out.stem}_maps"
 
 
-def _safe(name: str) -> str:
-    return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in name) or "_"
-
-
 def _xywh(dets: FrameDetections) -> np.ndarray:
     b = dets.boxes if dets.boxes is not None else boxes_from_masks(dets.masks)
     if len(dets) == 0:
@@ -148,24 +156,28 @@ def _xywh(dets: FrameDetections) -> np.ndarray:
 
 
 class _Timer:
+    """Seconds (and counts) per stage key, summed over the run (the summary's ``timing``)."""
+
     def __init__(self) -> None:
         self.t: dict[str, float] = {}
 
     def add(self, key: str, dt: float) -> None:
         self.t[key] = self.t.get(key, 0.0) + dt
 
+    @contextmanager
+    def time(self, key: str) -> Iterator[None]:
+        t0 = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.add(key, time.perf_counter() - t0)
 
-def _sample_frames(n: int, k: int) -> set[int]:
-    if k <= 0 or n == 0:
-        return set()
-    return {int(i) for i in np.unique(np.round(np.linspace(0, n - 1, min(k, n))).astype(int))}
 
-
-def _z_up_view(ds: Dataset, cfg: LabelConfig) -> tuple[Dataset, str | None]:
-    """The dataset with its poses in a z-up world (see ``geometry/up_axis.py``); self-training needs no map."""
+def _z_up_view(ds: Dataset, method: LabelMethod) -> tuple[Dataset, str | None]:
+    """The dataset with its poses in a z-up world (see ``geometry/up_axis.py``); a method without map needs none."""
     from lookaround_cli.geometry.up_axis import z_up_view
 
-    if cfg.method == "self-training":
+    if not method.uses_map:
         return ds, None
     return z_up_view(ds)
 
@@ -183,6 +195,150 @@ def _estimate_floor(z_lows: list[float]) -> float:
     z = np.asarray(z_lows, np.float64)
     z = z[np.isfinite(z)]
     return float(np.percentile(z, 10)) if z.size else 0.0
+
+
+@dataclass
+class _Run:
+    """What every stage of one :func:`run_label` call reads and adds to (run-wide state).
+
+    Attributes:
+        ds: the dataset (z-up view for map methods).
+        cfg: the resolved configuration (classes set).
+        method: the labelling method.
+        source: the detections.
+        groups: the map groups.
+        art_dir: the artefacts folder (used only when ``cfg.artefacts``).
+        recorder: the rerun recorder, or None.
+        progress: the progress callback, or None.
+        timer: stage timings.
+        annotations: the labels so far (ids consecutive from 1).
+        n_raw: (N,) detections per frame at or above the method's threshold.
+        n_lab: (N,) labels per frame.
+        raw_boxes: frame -> (xywh boxes, classes, scores) of those detections.
+        low_boxes: frame -> its ignore-region candidates.
+        results: the groups done so far.
+        next_instance: the next dataset-wide instance id.
+        merged: instances merged into touching ones (co-detection merge).
+        dropped: instances dropped by the view-support filter.
+        done: frames done per pass (``map``, ``support``, ``proj``).
+    """
+
+    ds: Dataset
+    cfg: LabelConfig
+    method: LabelMethod
+    source: DetectionSource
+    groups: list[MapGroup]
+    art_dir: Path
+    recorder: Any = None
+    progress: ProgressFn | None = None
+    timer: _Timer = field(default_factory=_Timer)
+    annotations: list[dict] = field(default_factory=list)
+    n_raw: np.ndarray = field(init=False)
+    n_lab: np.ndarray = field(init=False)
+    raw_boxes: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=dict)
+    low_boxes: dict[int, LowBoxes] = field(default_factory=dict)
+    results: list[GroupResult] = field(default_factory=list)
+    next_instance: int = 1
+    merged: int = 0
+    dropped: int = 0
+    done: dict[str, int] = field(default_factory=lambda: {"map": 0, "support": 0, "proj": 0})
+
+    def __post_init__(self) -> None:
+        self.n_raw = np.zeros(len(self.ds), np.int64)
+        self.n_lab = np.zeros(len(self.ds), np.int64)
+
+    @property
+    def classes(self) -> tuple[str, ...]:
+        assert self.cfg.classes is not None  # resolved before the run starts
+        return tuple(self.cfg.classes)
+
+    @property
+    def threshold(self) -> float:
+        return self.method.score_threshold(self.cfg)
+
+    @property
+    def support_pass(self) -> bool:
+        return self.method.uses_map and self.cfg.min_view_support is not None
+
+    @property
+    def total(self) -> int:
+        """Frame steps of the whole run (the progress bar's end)."""
+        return len(self.ds) * ((3 if self.support_pass else 2) if self.method.uses_map else 1)
+
+    def tick(self, counter: str, stage: str) -> None:
+        """One frame of a pass done."""
+        self.done[counter] += 1
+        if self.progress:
+            self.progress(stage, sum(self.done.values()), self.total)
+
+    def take_detections(self, i: int, dets: FrameDetections) -> np.ndarray:
+        """Record frame ``i``'s detections (counts, boxes, ignore-region candidates).
+
+        Returns:
+            (D,) bool: the detections at or above the method's threshold.
+        """
+        keep = dets.scores >= self.threshold
+        self.n_raw[i] = int(keep.sum())
+        xywh = _xywh(dets)
+        self.raw_boxes[i] = (xywh[keep], dets.labels[keep], dets.scores[keep])
+        if self.cfg.ignore_score_threshold is not None:
+            low = ~keep & (dets.scores >= self.cfg.ignore_score_threshold)
+            if low.any():
+                self.low_boxes[i] = (xywh[low], dets.labels[low], dets.scores[low], np.zeros(int(low.sum()), np.int64))
+        return keep
+
+    def add_labels(self, i: int, anns: list[dict]) -> None:
+        """Frame ``i``'s labels (ids already consecutive after the earlier ones)."""
+        self.annotations.extend(anns)
+        self.n_lab[i] = len(anns)
+
+
+class _DepthCache:
+    """Decoded depth images kept from the map pass for the projection passes, up to a byte budget."""
+
+    def __init__(self, budget_bytes: int) -> None:
+        self.budget = budget_bytes
+        self.depth: dict[int, np.ndarray] = {}
+
+    def offer(self, i: int, depth: np.ndarray) -> None:
+        if depth.nbytes <= self.budget:
+            self.depth[i] = depth
+            self.budget -= depth.nbytes
+
+    def take(self, i: int, last: bool) -> np.ndarray | None:
+        """Frame ``i``'s depth if kept (``last``: its last use, then forgotten)."""
+        return self.depth.pop(i, None) if last else self.depth.get(i)
+
+
+@dataclass
+class _GroupState:
+    """One map group as its stages build it up.
+
+    Attributes:
+        group: the group.
+        result: what the caller gets (filled in by the stages).
+        vmap: the group's voxel map.
+        codet: the co-detection samples (``merge_codetected``), or None.
+        depth: depth images kept from the map pass.
+        z_lows: per frame, the 2nd-percentile world height of its points (floor estimate).
+        inst: the current instances (after extraction, merge, view-support drop).
+        rs: their render set.
+        reuse: frame -> support-pass projection still valid after the drop.
+        ids: (U,) dataset-wide ids of the final instances.
+        occ: the group's occupancy grid (artefacts only), or None.
+    """
+
+    group: MapGroup
+    result: GroupResult
+    vmap: SemanticVoxelMap
+    codet: CoDetections | None
+    depth: _DepthCache
+    z_lows: list[float] = field(default_factory=list)
+    inst: Instances | None = None
+    rs: RenderSet | None = None
+    reuse: dict[int, FrameProjection] = field(default_factory=dict)
+    ids: np.ndarray | None = None
+    occ: Any = None
 
 
 def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, out: Path | str, config: LabelConfig | None = None, *,
@@ -211,22 +367,62 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
     t_start = time.perf_counter()
     ds = dataset if isinstance(dataset, Dataset) else Dataset(dataset)
     cfg = config or LabelConfig()
-    out = Path(out)
-    if not out.is_absolute():
-        out = ds.root / out
-    if out.exists() and not overwrite:
-        raise OutputExistsError(f"{out}: output exists; choose another --out or pass --overwrite")
-    if out.suffix.lower() != ".json":
-        raise InputError(f"{out}: the output must be a .json file")
-    if len(ds) == 0:
-        raise InputError(f"{ds.root}: the dataset has no frames")
-    ds, up_note = _z_up_view(ds, cfg)
+    out = _check_output(ds, Path(out), overwrite)
+    method = cfg.label_method
+    ds, up_note = _z_up_view(ds, method)
     if rerun:
         from lookaround_cli.viz.rerun_rec import require_rerun
 
         require_rerun()
     notes: list[str] = [up_note] if up_note else []
-    # Classes: the config's, else the detections' (the paper's six for ground truth).
+    source, gt, cfg = _open_detections(ds, detections, cfg, notes)
+    art_dir = Path(artefacts_dir) if artefacts_dir is not None else default_artefacts_dir(ds, out)
+    recorder = None
+    if rerun:
+        from lookaround_cli.viz.rerun_rec import RerunRecorder
+
+        recorder = RerunRecorder(art_dir / "labels.rrd", tuple(cfg.classes or ()))
+    run = _Run(ds, cfg, method, source, map_groups(ds, cfg.map_per), art_dir, recorder, progress)
+    try:
+        for g in run.groups:
+            gr = GroupResult(g.name, g.frames)
+            run.results.append(gr)
+            if method.uses_map:
+                _map_group(run, g, gr)
+            else:
+                _detection_group(run, g)
+    except BaseException:
+        if recorder is not None:
+            recorder.abort()
+        raise
+    ignored = _ignore_regions(run.low_boxes, run.annotations)
+    summary = _summarise(run, ignored)
+    coco = coco_io.make_coco(_images(ds), run.annotations + ignored, run.classes, _info(run))
+    if gt is not None:
+        summary.quality = _quality(run, gt, coco)
+    return _write_outputs(run, out, coco, summary, notes, t_start)
+
+
+def _check_output(ds: Dataset, out: Path, overwrite: bool) -> Path:
+    """The output file (relative to the dataset), checked: absent (or ``overwrite``), ``.json``, frames to label."""
+    if not out.is_absolute():
+        out = ds.root / out
+    if out.exists() and not overwrite:
+        raise OutputExistsError(f"{out}: output exists; choose another `out` or pass `overwrite=True`")
+    if out.suffix.lower() != ".json":
+        raise InputError(f"{out}: the output must be a .json file")
+    if len(ds) == 0:
+        raise InputError(f"{ds.root}: the dataset has no frames")
+    return out
+
+
+def _open_detections(ds: Dataset, detections: str | DetectionSource, cfg: LabelConfig,
+                     notes: list[str]) -> tuple[DetectionSource, GroundTruth | None, LabelConfig]:
+    """The detection source, the ground truth (None when absent and not needed) and the config with its classes.
+
+    Classes: the config's, else the detections' (the paper's six for ground truth). Notes about the
+    ground truth go to ``notes``.
+    """
     from lookaround_cli.classes import DEFAULT_TASK_CLASSES
 
     tentative = tuple(cfg.classes) if cfg.classes else DEFAULT_TASK_CLASSES
@@ -252,291 +448,270 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
         gt = load_gt(classes)
     if gt is not None:
         notes.extend(gt.notes)
-    cfg = cfg.updated({"classes": list(classes)})
-    K = len(classes)
-    art_dir = Path(artefacts_dir) if artefacts_dir is not None else default_artefacts_dir(ds, out)
-    want_art = cfg.artefacts
-    groups = map_groups(ds, cfg.map_per)
-    samples: set[int] = set()  # the sample pictures' frames are chosen at the end, among the labelled ones
-    recorder = None
-    if rerun:
-        from lookaround_cli.viz.rerun_rec import RerunRecorder
+    return source, gt, override(cfg, {"classes": list(classes)})
 
-        recorder = RerunRecorder(art_dir / "labels.rrd", classes)
-    timer = _Timer()
-    images = [coco_io.make_image(r.index + 1, ds.cameras[r.camera].width, ds.cameras[r.camera].height, r.rgb,
-                                 frame_id=r.id, frame_index=r.index, episode=r.episode, stamp_ns=r.stamp_ns)
-              for r in ds.records]
-    annotations: list[dict] = []
-    n_raw = np.zeros(len(ds), np.int64)
-    n_lab = np.zeros(len(ds), np.int64)
-    raw_boxes: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
-    sample_raw: dict[int, FrameDetections] = {}
-    sample_lab: dict[int, list[dict]] = {}
-    threshold = cfg.map_score_threshold if cfg.uses_map else cfg.self_training_threshold
-    results: list[GroupResult] = []
-    next_instance = 1
-    merged = dropped = 0
-    support_pass = cfg.uses_map and cfg.min_view_support is not None
-    total = len(ds) * ((3 if support_pass else 2) if cfg.uses_map else 1)
-    done_map = done_support = done_proj = 0
-    # detections below the threshold, kept for the ignore regions
-    # (boxes, classes, scores, instance ids: 0 for a detection, else the map instance it demotes)
-    low_boxes: dict[int, LowBoxes] = {}
 
-    def unsure(i: int, dets: FrameDetections, keep: np.ndarray, xywh: np.ndarray) -> None:
-        if cfg.ignore_score_threshold is None:
-            return
-        low = ~keep & (dets.scores >= cfg.ignore_score_threshold)
-        if low.any():
-            low_boxes[i] = (xywh[low], dets.labels[low], dets.scores[low], np.zeros(int(low.sum()), np.int64))
+def _detection_group(run: _Run, g: MapGroup) -> None:
+    """A method without map: each frame annotated from its own detections."""
+    ds, method = run.ds, run.method
+    for i in g.frames:
+        with run.timer.time("detections_s"):
+            dets = run.source.get(i)
+        run.take_detections(i, dets)
+        with run.timer.time("annotate_s"):
+            anns = method.annotate_detections(dets, run.threshold, i + 1, len(run.annotations) + 1, run.next_instance)
+        run.next_instance += len(anns)
+        run.add_labels(i, anns)
+        if run.recorder is not None:
+            record_frame(run.recorder, ds, i, anns, run.classes)
+        run.tick("proj", method.name)
 
-    try:
-        for g in groups:
-            gr = GroupResult(g.name, g.frames)
-            results.append(gr)
-            if not cfg.uses_map:
-                for i in g.frames:
-                    t0 = time.perf_counter()
-                    dets = source.get(i)
-                    timer.add("detections_s", time.perf_counter() - t0)
-                    keep = dets.scores >= threshold
-                    n_raw[i] = int(keep.sum())
-                    xywh = _xywh(dets)
-                    raw_boxes[i] = (xywh[keep], dets.labels[keep], dets.scores[keep])
-                    unsure(i, dets, keep, xywh)
-                    t0 = time.perf_counter()
-                    anns = detection_annotations(dets, threshold, i + 1, len(annotations) + 1, next_instance)
-                    timer.add("annotate_s", time.perf_counter() - t0)
-                    next_instance += len(anns)
-                    annotations.extend(anns)
-                    n_lab[i] = len(anns)
-                    if i in samples:
-                        sample_raw[i], sample_lab[i] = dets.select(keep), anns
-                    if recorder is not None:
-                        _record(recorder, ds, i, anns, classes)
-                    done_proj += 1
-                    if progress:
-                        progress("self-training", done_proj, total)
-                continue
-            # Pass 1: the map.
-            vmap = SemanticVoxelMap(K, cfg.map)
-            codet = CoDetections(cfg.map) if cfg.merge_codetected else None
-            z_lows: list[float] = []
-            cache: dict[int, np.ndarray] = {}
-            depth: np.ndarray | None  # in pass 2, None for a reused projection whose depth is not needed
-            proj: FrameProjection | None
-            budget = cfg.depth_cache_mb * 2**20
-            for i in g.frames:
-                t0 = time.perf_counter()
+
+def _map_group(run: _Run, g: MapGroup, gr: GroupResult) -> None:
+    """A map method on one group: the stages in order."""
+    cfg = run.cfg
+    st = _GroupState(g, gr, SemanticVoxelMap(len(run.classes), cfg.map),
+                     CoDetections(cfg.map) if cfg.merge_codetected else None, _DepthCache(cfg.depth_cache_mb * 2**20))
+    _map_pass(run, st)
+    _instances(run, st)
+    _view_support_filter(run, st)
+    _label_frames(run, st)
+    _group_artefacts(run, st)
+
+
+def _map_pass(run: _Run, st: _GroupState) -> None:
+    """Pass 1: every frame's detections (at or above the threshold) into the voxel map."""
+    ds, timer = run.ds, run.timer
+    for i in st.group.frames:
+        with timer.time("read_depth_s"):
+            depth = ds.load_depth(i)
+        st.depth.offer(i, depth)
+        with timer.time("detections_s"):
+            dets = run.source.get(i, depth)
+        keep = run.take_detections(i, dets)
+        intr, T = ds.intrinsics(i), ds.records[i].T_world_cam
+        with timer.time("map_update_s"):
+            used = dets if keep.all() else dets.select(keep)
+            st.vmap.add_frame(depth, intr, T, used)
+        if st.codet is not None:
+            with timer.time("codetection_s"):
+                st.codet.add_frame(depth, intr, T, used)
+        st.z_lows.append(_frame_low_height(depth, intr, T))
+        run.tick("map", "map")
+
+
+def _instances(run: _Run, st: _GroupState) -> None:
+    """The map's instances above the floor (merged by co-detection when configured) and the map's reward."""
+    cfg = run.cfg
+    with run.timer.time("instances_s"):
+        floor_z = _floor_height(run.ds, st.z_lows)
+        st.result.floor_z = floor_z
+        inst = extract_instances(st.vmap, min_height=None if cfg.floor_clearance is None else floor_z + cfg.floor_clearance)
+        if st.codet is not None:
+            grouping = codetection_groups(inst, *st.codet.arrays(), min_ratio=cfg.merge_min_ratio)
+            inst = merge_instances(st.vmap, inst, grouping.groups, cfg.merge_rule)
+            run.merged += grouping.merges
+        # The map's disagreement (the paper's reward) is over all of its instances.
+        st.result.reward = topdown_disagreement(inst, instance_disagreement(inst), cell=cfg.map.topdown_cell).total() \
+            if len(inst) else 0.0
+        st.inst, st.rs = inst, RenderSet.from_instances(inst)
+
+
+def _project(run: _Run, st: _GroupState, i: int, last: bool) -> tuple[np.ndarray, FrameProjection]:
+    """Frame ``i``'s depth and the projection of the group's current instances into it."""
+    cfg, ds, timer = run.cfg, run.ds, run.timer
+    assert st.rs is not None  # set by _instances
+    with timer.time("read_depth_s"):
+        depth = st.depth.take(i, last)
+        if depth is None:
+            depth = ds.load_depth(i)
+    intr = ds.intrinsics(i)
+    with timer.time("project_s"):
+        proj = project_frame(st.rs, depth, intr, ds.records[i].T_world_cam,
+                             min_area=cfg.min_area_px(intr.height, intr.width),
+                             depth_tolerance=cfg.depth_tolerance, depth_tolerance_rel=cfg.depth_tolerance_rel,
+                             invalid_depth=cfg.invalid_depth, splat_scale=cfg.splat_scale, near=cfg.near)
+    timer.add("projections", 1)  # frames projected (the support pass's reused ones count once)
+    return depth, proj
+
+
+def _view_support_filter(run: _Run, st: _GroupState) -> None:
+    """The support pass: drop the instances seen with a detection in too few of the frames they project into.
+
+    It projects once to count each instance's views and supported views, then drops the
+    unsupported instances. The projection pass then projects again only the frames that a dropped
+    instance touched (a splat in the image or a membership pixel: it may hide something there) and
+    reuses the others' projections, renumbered (without their label images, which only the rerun
+    recording needs).
+    """
+    if not run.support_pass:
+        return
+    assert st.inst is not None and run.cfg.min_view_support is not None
+    frames = st.group.frames
+    if not len(st.inst):
+        run.done["support"] += len(frames)
+        return
+    support = ViewSupport(len(st.inst), run.cfg.support_iou)
+    for i in frames:
+        _, proj = _project(run, st, i, last=False)
+        support.add_frame(proj.ids, proj.boxes, run.raw_boxes[i][0])
+        if run.recorder is None:
+            st.reuse[i] = dataclasses.replace(proj, labels=None)
+        run.tick("support", "view support")
+    keep = support.keep(run.cfg.min_view_support)
+    st.result.view_support = support.ratio()[keep]
+    if keep.all():
+        return
+    run.dropped += int((~keep).sum())
+    gone = np.flatnonzero(~keep)
+    row = np.cumsum(keep) - 1  # old instance row -> new row
+    for i in list(st.reuse):
+        if _dropped_touch(st.reuse[i], gone):
+            del st.reuse[i]
+        else:
+            st.reuse[i] = dataclasses.replace(st.reuse[i], ids=row[st.reuse[i].ids], touched=None)
+    st.inst = st.inst.subset(keep)
+    st.rs = RenderSet.from_instances(st.inst)
+
+
+def _label_frames(run: _Run, st: _GroupState) -> None:
+    """The projection pass: the group's instances get their ids and every frame its labels."""
+    ds, cfg, method, timer, gr = run.ds, run.cfg, run.method, run.timer, st.result
+    inst = st.inst
+    assert inst is not None
+    gr.vmap, gr.instances, gr.disagreement, gr.id_offset = st.vmap, inst, instance_disagreement(inst), run.next_instance
+    ids = st.ids = np.arange(len(inst), dtype=np.int64) + run.next_instance
+    run.next_instance += len(inst)
+    occ = st.occ = occupancy_grid(ds, st.group.frames, cast(float, gr.floor_z)) if cfg.artefacts else None
+    depth: np.ndarray | None  # None for a reused projection whose depth is not needed
+    for i in st.group.frames:
+        proj = st.reuse.pop(i, None)
+        if proj is None:
+            depth, proj = _project(run, st, i, last=True)
+        else:
+            depth = st.depth.take(i, last=True)
+            if depth is None and occ is not None:
                 depth = ds.load_depth(i)
-                timer.add("read_depth_s", time.perf_counter() - t0)
-                if depth.nbytes <= budget:
-                    cache[i] = depth
-                    budget -= depth.nbytes
-                t0 = time.perf_counter()
-                dets = source.get(i, depth)
-                timer.add("detections_s", time.perf_counter() - t0)
-                keep = dets.scores >= threshold
-                n_raw[i] = int(keep.sum())
-                xywh = _xywh(dets)
-                raw_boxes[i] = (xywh[keep], dets.labels[keep], dets.scores[keep])
-                unsure(i, dets, keep, xywh)
-                if i in samples:
-                    sample_raw[i] = dets.select(keep)
-                t0 = time.perf_counter()
-                used = dets if keep.all() else dets.select(keep)
-                vmap.add_frame(depth, ds.intrinsics(i), ds.records[i].T_world_cam, used)
-                timer.add("map_update_s", time.perf_counter() - t0)
-                if codet is not None:
-                    t0 = time.perf_counter()
-                    codet.add_frame(depth, ds.intrinsics(i), ds.records[i].T_world_cam, used)
-                    timer.add("codetection_s", time.perf_counter() - t0)
-                z_lows.append(_frame_low_height(depth, ds.intrinsics(i), ds.records[i].T_world_cam))
-                done_map += 1
-                if progress:
-                    progress("map", done_map + done_support + done_proj, total)
-            t0 = time.perf_counter()
-            floor_z = _floor_height(ds, z_lows)
-            gr.floor_z = floor_z
-            inst = extract_instances(vmap, min_height=None if cfg.floor_clearance is None
-                                     else floor_z + cfg.floor_clearance)
-            if codet is not None:
-                grouping = codetection_groups(inst, *codet.arrays(), min_ratio=cfg.merge_min_ratio)
-                inst = merge_instances(vmap, inst, grouping.groups, cfg.merge_rule)
-                merged += grouping.merges
-            # The map's disagreement (the paper's reward) is over all of its instances.
-            gr.reward = topdown_disagreement(inst, instance_disagreement(inst), cell=cfg.map.topdown_cell).total() \
-                if len(inst) else 0.0
-            rs = RenderSet.from_instances(inst)
-            timer.add("instances_s", time.perf_counter() - t0)
+        with timer.time("annotate_s"):
+            anns = method.annotate_projection(proj, inst, ids, i + 1, len(run.annotations) + 1)
+            if cfg.min_label_score is not None and anns:
+                anns = _demote_unsure(anns, cfg.min_label_score, i, run.low_boxes, len(run.annotations) + 1)
+        run.add_labels(i, anns)
+        if occ is not None:
+            assert depth is not None  # loaded above whenever the occupancy map needs it
+            occ.integrate(depth, ds.intrinsics(i), ds.records[i].T_world_cam)
+        if run.recorder is not None:
+            record_frame(run.recorder, ds, i, anns, run.classes, proj)
+        run.tick("proj", "pseudo-labels")
+    if run.recorder is not None and len(inst):
+        run.recorder.log_map(st.group.name, inst.voxel_centres(), inst.classes[inst.voxel_instance()], inst.voxel_size)
 
-            def project(i: int, rs: RenderSet, last: bool) -> tuple[np.ndarray, FrameProjection]:
-                t0 = time.perf_counter()
-                depth = cache.pop(i, None) if last else cache.get(i)  # noqa: B023  (called within this group's iteration)
-                if depth is None:
-                    depth = ds.load_depth(i)
-                timer.add("read_depth_s", time.perf_counter() - t0)
-                intr = ds.intrinsics(i)
-                t0 = time.perf_counter()
-                proj = project_frame(rs, depth, intr, ds.records[i].T_world_cam,
-                                     min_area=cfg.min_area_px(intr.height, intr.width),
-                                     depth_tolerance=cfg.depth_tolerance, depth_tolerance_rel=cfg.depth_tolerance_rel,
-                                     invalid_depth=cfg.invalid_depth, splat_scale=cfg.splat_scale, near=cfg.near)
-                timer.add("project_s", time.perf_counter() - t0)
-                timer.add("projections", 1)  # frames projected (the support pass's reused ones count once)
-                return depth, proj
 
-            reuse: dict[int, FrameProjection] = {}
-            if support_pass and len(inst):
-                # Support pass: project once to count each instance's views and supported views,
-                # then drop the unsupported instances. Pass 2 projects again the frames that a
-                # dropped instance touched (a splat in the image or a membership pixel: it may hide
-                # something there) and reuses the others' projections, renumbered (without their
-                # label images, which only the rerun recording needs).
-                support = ViewSupport(len(inst), cfg.support_iou)
-                for i in g.frames:
-                    _, proj = project(i, rs, last=False)
-                    support.add_frame(proj.ids, proj.boxes, raw_boxes[i][0])
-                    if recorder is None:
-                        reuse[i] = dataclasses.replace(proj, labels=None)
-                    done_support += 1
-                    if progress:
-                        progress("view support", done_map + done_support + done_proj, total)
-                assert cfg.min_view_support is not None  # support_pass
-                keep = support.keep(cfg.min_view_support)
-                gr.view_support = support.ratio()[keep]
-                if not keep.all():
-                    dropped += int((~keep).sum())
-                    gone = np.flatnonzero(~keep)
-                    row = np.cumsum(keep) - 1  # old instance row -> new row
-                    for i in list(reuse):
-                        if _dropped_touch(reuse[i], gone):
-                            del reuse[i]
-                        else:
-                            reuse[i] = dataclasses.replace(reuse[i], ids=row[reuse[i].ids], touched=None)
-                    inst = inst.subset(keep)
-                    rs = RenderSet.from_instances(inst)
-            elif support_pass:
-                done_support += len(g.frames)
-            ent = instance_disagreement(inst)
-            gr.vmap, gr.instances, gr.disagreement, gr.id_offset = vmap, inst, ent, next_instance
-            ids = np.arange(len(inst), dtype=np.int64) + next_instance
-            next_instance += len(inst)
-            occ = None
-            if want_art:
-                occ = _occupancy(ds, g.frames, floor_z)
-            # Pass 2: projection into every frame of the group.
-            for i in g.frames:
-                proj = reuse.pop(i, None)
-                if proj is None:
-                    depth, proj = project(i, rs, last=True)
-                else:
-                    depth = cache.pop(i, None)
-                    if depth is None and occ is not None:
-                        depth = ds.load_depth(i)
-                intr = ds.intrinsics(i)
-                T = ds.records[i].T_world_cam
-                t0 = time.perf_counter()
-                anns = projection_annotations(proj, inst.classes, inst.mean_probs, ids, i + 1, len(annotations) + 1,
-                                              cfg.soft_targets)
-                if cfg.min_label_score is not None and anns:
-                    anns = _demote_unsure(anns, cfg.min_label_score, i, low_boxes, len(annotations) + 1)
-                timer.add("annotate_s", time.perf_counter() - t0)
-                annotations.extend(anns)
-                n_lab[i] = len(anns)
-                if occ is not None:
-                    assert depth is not None  # loaded above whenever the occupancy map needs it
-                    occ.integrate(depth, intr, T)
-                if i in samples:
-                    sample_lab[i] = anns
-                    sample_raw.setdefault(i, FrameDetections.empty(intr.height, intr.width, K))
-                if recorder is not None:
-                    _record(recorder, ds, i, anns, classes, proj)
-                done_proj += 1
-                if progress:
-                    progress("pseudo-labels", done_map + done_support + done_proj, total)
-            if recorder is not None and len(inst):
-                recorder.log_map(g.name, inst.voxel_centres(), inst.classes[inst.voxel_instance()], inst.voxel_size)
-            if want_art:
-                t0 = time.perf_counter()
-                gdir = art_dir / _safe(g.name) if len(groups) > 1 else art_dir
-                gr.artefacts = _map_artefacts(gdir, ds, g, vmap, inst, ent, ids, classes, cfg, occ, gr.view_support)
-                timer.add("artefacts_s", time.perf_counter() - t0)
-    except BaseException:
-        if recorder is not None:
-            recorder.abort()
-        raise
-    ignored = _ignore_regions(low_boxes, annotations)
+def _group_artefacts(run: _Run, st: _GroupState) -> None:
+    """The group's voxel map, PLYs, top-down maps and instance table (when ``artefacts``)."""
+    gr = st.result
+    if not run.cfg.artefacts:
+        return
+    assert gr.vmap is not None and gr.instances is not None and gr.disagreement is not None and st.ids is not None
+    with run.timer.time("artefacts_s"):
+        gdir = run.art_dir / safe_name(st.group.name) if len(run.groups) > 1 else run.art_dir
+        gr.artefacts = map_artefacts(gdir, run.ds, st.group.name, st.group.frames, gr.vmap, gr.instances,
+                                     gr.disagreement, st.ids, run.classes, run.cfg, st.occ, gr.view_support)
+
+
+def _images(ds: Dataset) -> list[dict]:
+    """The COCO ``images`` of every frame (id = frame index + 1)."""
+    return [coco_io.make_image(r.index + 1, ds.cameras[r.camera].width, ds.cameras[r.camera].height, r.rgb,
+                               frame_id=r.id, frame_index=r.index, episode=r.episode, stamp_ns=r.stamp_ns)
+            for r in ds.records]
+
+
+def _summarise(run: _Run, ignored: list[dict]) -> LabelSummary:
+    """The counts of the run (quality and timing come later)."""
+    cfg, classes, anns, n_lab, n_raw = run.cfg, run.classes, run.annotations, run.n_lab, run.n_raw
+    K = len(classes)
     demoted = [a for a in ignored if "from_instance" in a]
-    # Summary.
-    summary = LabelSummary(method=cfg.method, detections=source.name, frames=len(ds), episodes=len(groups))
-    summary.labels = len(annotations)
+    summary = LabelSummary(method=cfg.method, detections=run.source.name, frames=len(run.ds), episodes=len(run.groups))
+    summary.labels = len(anns)
     summary.ignore_regions = len(ignored)
     if cfg.ignore_score_threshold is not None:
         summary.notes.append(f"ignore regions: {len(ignored) - len(demoted)} unlabelled detection(s) scoring {cfg.ignore_score_threshold:g} to "
-                             f"{threshold:g}, written as crowd annotations (ignore_score_threshold)")
+                             f"{run.threshold:g}, written as crowd annotations (ignore_score_threshold)")
     summary.labels_per_frame = LabelSummary.per_frame_stats(n_lab)
-    per_class = np.bincount(np.array([a["category_id"] for a in annotations], np.int64), minlength=K + 1)
+    per_class = np.bincount(np.array([a["category_id"] for a in anns], np.int64), minlength=K + 1)
     summary.labels_per_class = {c: int(per_class[k + 1]) for k, c in enumerate(classes)}
     summary.frames_labelled = int((n_lab > 0).sum())
     summary.frames_with_detections = int((n_raw > 0).sum())
     summary.frames_gained = int(((n_lab > 0) & (n_raw == 0)).sum())
     summary.frames_lost = int(((n_lab == 0) & (n_raw > 0)).sum())
-    if cfg.uses_map:
-        all_cls = np.concatenate([r.instances.classes for r in results if r.instances is not None] or [np.zeros(0, np.int64)])
-        all_ent = np.concatenate([r.disagreement for r in results if r.disagreement is not None] or [np.zeros(0)])
-        cnt = np.bincount(all_cls, minlength=K + 1)
-        summary.instances = int(all_cls.size)
-        summary.instances_per_class = {c: int(cnt[k + 1]) for k, c in enumerate(classes)}
-        summary.mean_disagreement = float(all_ent.mean()) if all_ent.size else None
-        summary.reward = {r.name: float(r.reward) for r in results}
-        if support_pass:
-            summary.notes.append(f"view support: {dropped} instance(s) dropped, seen with a detection in fewer than "
-                                 f"{cfg.min_view_support:.0%} of the frames they project into (min_view_support)")
-        if cfg.min_label_score is not None:
-            summary.notes.append(f"label score: {len({a['from_instance'] for a in demoted})} instance(s) with a consistent "
-                                 f"probability of their class below {cfg.min_label_score:g} written as {len(demoted)} "
-                                 "ignore region(s) instead of labels (min_label_score)")
-        if cfg.merge_codetected:
-            summary.notes.append(f"co-detection merge: {merged} instance(s) merged into touching ones "
-                                 f"(merge_codetected = false keeps the paper's same-class components)")
-    info: dict[str, Any] = {
+    if not run.method.uses_map:
+        return summary
+    all_cls = np.concatenate([r.instances.classes for r in run.results if r.instances is not None] or [np.zeros(0, np.int64)])
+    all_ent = np.concatenate([r.disagreement for r in run.results if r.disagreement is not None] or [np.zeros(0)])
+    cnt = np.bincount(all_cls, minlength=K + 1)
+    summary.instances = int(all_cls.size)
+    summary.instances_per_class = {c: int(cnt[k + 1]) for k, c in enumerate(classes)}
+    summary.mean_disagreement = float(all_ent.mean()) if all_ent.size else None
+    summary.reward = {r.name: float(r.reward) for r in run.results}
+    if run.support_pass:
+        summary.notes.append(f"view support: {run.dropped} instance(s) dropped, seen with a detection in fewer than "
+                             f"{cfg.min_view_support:.0%} of the frames they project into (min_view_support)")
+    if cfg.min_label_score is not None:
+        summary.notes.append(f"label score: {len({a['from_instance'] for a in demoted})} instance(s) with a consistent "
+                             f"probability of their class below {cfg.min_label_score:g} written as {len(demoted)} "
+                             "ignore region(s) instead of labels (min_label_score)")
+    if cfg.merge_codetected:
+        summary.notes.append(f"co-detection merge: {run.merged} instance(s) merged into touching ones "
+                             f"(merge_codetected = false keeps the paper's same-class components)")
+    return summary
+
+
+def _info(run: _Run) -> dict[str, Any]:
+    """The label file's ``info``: tool, method, detection source, resolved config, instance id ranges."""
+    cfg, results = run.cfg, run.results
+    return {
         "description": f"lookaround pseudo-labels ({cfg.method})",
         "version": __version__, "tool": f"lookaround {__version__}",
         "date_created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-        "method": cfg.method, "soft_targets": cfg.soft_targets, "detections": source.describe(),
-        "dataset": str(ds.root), "config": cfg.to_dict(),
+        "method": cfg.method, "soft_targets": run.method.soft_targets, "detections": run.source.describe(),
+        "dataset": str(run.ds.root), "config": cfg.to_dict(),
         "instance_ids": {r.name: [r.id_offset, r.id_offset + (len(r.instances) if r.instances is not None else 0)] for r in results}
-        if cfg.uses_map else "one per annotation",
+        if run.method.uses_map else "one per annotation",
     }
-    coco = coco_io.make_coco(images, annotations + ignored, classes, info)
-    if gt is not None:
-        from lookaround_cli.evaluation.label_quality import label_quality
 
-        raw_anns: list[dict[str, Any]] = []
-        for i, (b, lab, s) in raw_boxes.items():
-            for k in range(len(lab)):
-                raw_anns.append({"id": len(raw_anns) + 1, "image_id": i + 1, "category_id": int(lab[k]),
-                                 "bbox": [float(x) for x in b[k]], "score": float(s[k]), "iscrowd": 0, "area": float(b[k][2] * b[k][3])})
-        raw_coco = coco_io.make_coco(images, raw_anns, classes)
-        q_raw = label_quality(gt.coco, raw_coco, 0.5)
-        q_lab = label_quality(gt.coco, coco, 0.5)
-        summary.quality = {"iou": 0.5, "ground_truth": str(gt.path), "raw": q_raw.to_dict(), "labels": q_lab.to_dict()}
-    t0 = time.perf_counter()
-    if want_art:
-        sample_raw, sample_lab = _label_samples(ds, source, annotations, n_lab, cfg.viz_samples, threshold, K)
-    samples_written = _sample_pictures(art_dir, ds, sample_raw, sample_lab, classes, cfg.method) if want_art else []
-    timer.add("artefacts_s", time.perf_counter() - t0)
-    if recorder is not None:
-        recorder.close()
-        notes.append(f"rerun recording: {recorder.path}")
+
+def _quality(run: _Run, gt: GroundTruth, coco: dict) -> dict[str, Any]:
+    """Precision/recall at IoU 0.5 of the raw detections (above the threshold) and of the labels."""
+    from lookaround_cli.evaluation.label_quality import label_quality
+
+    raw_anns: list[dict[str, Any]] = []
+    for i, (b, lab, s) in run.raw_boxes.items():
+        for k in range(len(lab)):
+            raw_anns.append({"id": len(raw_anns) + 1, "image_id": i + 1, "category_id": int(lab[k]),
+                             "bbox": [float(x) for x in b[k]], "score": float(s[k]), "iscrowd": 0, "area": float(b[k][2] * b[k][3])})
+    raw_coco = coco_io.make_coco(coco["images"], raw_anns, run.classes)
+    q_raw = label_quality(gt.coco, raw_coco, 0.5)
+    q_lab = label_quality(gt.coco, coco, 0.5)
+    return {"iou": 0.5, "ground_truth": str(gt.path), "raw": q_raw.to_dict(), "labels": q_lab.to_dict()}
+
+
+def _write_outputs(run: _Run, out: Path, coco: dict, summary: LabelSummary, notes: list[str], t_start: float) -> LabelResult:
+    """Sample pictures, the rerun recording's end, timings, then the label file and its summary JSON."""
+    timer, art_dir, want_art = run.timer, run.art_dir, run.cfg.artefacts
+    samples_written: list[Path] = []
+    with timer.time("artefacts_s"):
+        if want_art:
+            sample_raw, sample_lab = label_samples(run.source, run.annotations, run.n_lab, run.cfg.viz_samples, run.threshold)
+            samples_written = sample_pictures(art_dir, run.ds, sample_raw, sample_lab, run.classes, run.cfg.method)
+    if run.recorder is not None:
+        run.recorder.close()
+        notes.append(f"rerun recording: {run.recorder.path}")
     summary.notes = summary.notes + notes
     t0 = time.perf_counter()
     summary.timing = dict(timer.t)
     summary.timing["total_s"] = time.perf_counter() - t_start
-    summary.timing["fps"] = len(ds) / max(summary.timing["total_s"], 1e-9)
-    for key, n in (("map_update_s", done_map), ("project_s", done_proj)):
+    summary.timing["fps"] = len(run.ds) / max(summary.timing["total_s"], 1e-9)
+    for key, n in (("map_update_s", run.done["map"]), ("project_s", run.done["proj"])):
         if timer.t.get(key):
             summary.timing[key.replace("_s", "_fps")] = n / timer.t[key]
     coco["info"]["summary"] = summary.to_dict()
@@ -546,8 +721,8 @@ def run_label(dataset: Dataset | Path | str, detections: str | DetectionSource, 
     summary_path = out.with_name(out.stem + ".summary.json")
     summary.timing["write_s"] = time.perf_counter() - t0
     write_json_atomic(summary_path, {"output": str(out), "artefacts": str(art_dir) if want_art else None,
-                                     "groups": {r.name: r.artefacts for r in results}, **summary.to_dict()})
-    return LabelResult(out, coco, summary, results, art_dir if want_art else None, summary_path)
+                                     "groups": {r.name: r.artefacts for r in run.results}, **summary.to_dict()})
+    return LabelResult(out, coco, summary, run.results, art_dir if want_art else None, summary_path)
 
 
 def _dropped_touch(proj: FrameProjection, gone: np.ndarray) -> bool:
@@ -607,110 +782,6 @@ def _frame_low_height(depth: np.ndarray, intr, T: np.ndarray, stride: int = 16) 
     pc = np.stack([(u * stride - intr.cx) / intr.fx * z, (v * stride - intr.cy) / intr.fy * z, z], axis=1)
     wz = pc @ np.asarray(T)[2, :3] + np.asarray(T)[2, 3]
     return float(np.percentile(wz, 2))
-
-
-def _occupancy(ds: Dataset, frames: list[int], floor_z: float):
-    try:
-        from lookaround_cli.mapping.occupancy import OccupancyGrid
-    except Exception:  # pragma: no cover - occupancy is an optional artefact
-        return None
-    xy = ds.records[frames[0]].T_world_cam[:2, 3]
-    return OccupancyGrid(center=(float(xy[0]), float(xy[1])), floor_z=float(floor_z if np.isfinite(floor_z) else 0.0))
-
-
-def _map_artefacts(gdir: Path, ds: Dataset, g: MapGroup, vmap: SemanticVoxelMap, inst: Instances, ent: np.ndarray,
-                   ids: np.ndarray, classes: tuple[str, ...], cfg: LabelConfig, occ,
-                   support: np.ndarray | None) -> dict[str, str]:
-    from lookaround_cli.viz.maps import export_voxel_plys, save_occupancy_png, save_topdown_png
-
-    out: dict[str, str] = {}
-    gdir.mkdir(parents=True, exist_ok=True)
-    vmap.save(gdir / "voxel_map.npz")
-    out["voxel_map"] = str(gdir / "voxel_map.npz")
-    if len(vmap):
-        for k, p in export_voxel_plys(vmap, inst, ent, gdir, ids).items():
-            out[f"ply_{k}"] = str(p)
-    traj = np.stack([ds.records[i].T_world_cam[:2, 3] for i in g.frames])
-    td = topdown_disagreement(inst, ent, cell=cfg.map.topdown_cell)
-    out["topdown_disagreement"] = str(save_topdown_png(
-        td.values, td.origin, td.cell, gdir / "disagreement_topdown.png",
-        f"top-down disagreement, {g.name} (total {td.total():.1f})", "sum of instance entropies (nats)",
-        trajectory_xy=traj))
-    if occ is not None:
-        out["occupancy"] = str(save_occupancy_png(occ.explored, occ.obstacle, occ.origin, occ.cell_m, gdir / "occupancy.png",
-                                                  f"explored / obstacles from depth, {g.name}", trajectory_xy=traj))
-    rows = []
-    for u in range(len(inst)):
-        rows.append({"instance_id": int(ids[u]), "class": classes[int(inst.classes[u]) - 1], "category_id": int(inst.classes[u]),
-                     "disagreement": float(ent[u]), "class_probs": [float(x) for x in inst.mean_probs[u]],
-                     "observations": int(inst.obs_count[u]), "voxels": int(inst.voxel_count[u]),
-                     "centroid": [float(x) for x in inst.centroid[u]], "aabb_min": [float(x) for x in inst.aabb_min[u]],
-                     "aabb_max": [float(x) for x in inst.aabb_max[u]],
-                     "view_support": None if support is None else float(support[u])})
-    write_json_atomic(gdir / "instances.json", {"group": g.name, "voxel_size": inst.voxel_size, "instances": rows})
-    out["instances"] = str(gdir / "instances.json")
-    return out
-
-
-def _label_samples(ds: Dataset, source: DetectionSource, annotations: list[dict], n_lab: np.ndarray, k: int,
-                   threshold: float, K: int) -> tuple[dict[int, FrameDetections], dict[int, list[dict]]]:
-    """The frames the sample pictures show: up to ``k`` frames *with* labels, spread over the run
-    (evenly spaced frames of the whole run often had none), with the detector's view of each.
-
-    Returns:
-        ``(raw, labels)``: per chosen frame index, its detections above ``threshold`` and its
-        labels (ignore regions left out).
-    """
-    labelled = np.flatnonzero(n_lab > 0)
-    pool = labelled if labelled.size else np.arange(len(n_lab))
-    chosen = sorted({int(pool[j]) for j in _sample_frames(len(pool), k)})
-    labs: dict[int, list[dict]] = {i: [] for i in chosen}
-    for a in annotations:
-        i = int(a["image_id"]) - 1
-        if i in labs and not a.get("iscrowd"):
-            labs[i].append(a)
-    raw: dict[int, FrameDetections] = {}
-    for i in chosen:
-        dets = source.get(i)
-        raw[i] = dets.select(dets.scores >= threshold)
-    return raw, labs
-
-
-def _sample_pictures(art_dir: Path, ds: Dataset, raw: dict[int, FrameDetections], labs: dict[int, list[dict]],
-                     classes: tuple[str, ...], method: str) -> list[Path]:
-    from lookaround_cli.viz.overlay import save_png, side_by_side
-
-    paths = []
-    for i in sorted(labs):
-        anns = labs[i]
-        intr = ds.intrinsics(i)
-        rgb = ds.load_rgb(i)
-        masks = coco_io.rles_to_masks([a["segmentation"] for a in anns], intr.height, intr.width)
-        boxes = np.array([a["bbox"] for a in anns], np.float64).reshape(-1, 4)
-        cls = np.array([a["category_id"] for a in anns], np.int64)
-        texts = [f"{classes[a['category_id'] - 1]} #{a['instance_id']} {a['score']:.2f}" for a in anns]
-        img = side_by_side(rgb, raw.get(i, FrameDetections.empty(intr.height, intr.width, len(classes))), masks, boxes, cls,
-                           texts, classes, "detector", method)
-        paths.append(save_png(art_dir / "samples" / f"frame_{i:06d}.png", img))
-    return paths
-
-
-def _record(recorder, ds: Dataset, i: int, anns: list[dict], classes: tuple[str, ...], proj: FrameProjection | None = None) -> None:
-    intr = ds.intrinsics(i)
-    rec = ds.records[i]
-    cls_img = np.zeros((intr.height, intr.width), np.uint16)
-    if proj is not None and proj.labels is not None and len(proj):
-        # Map labels (instance rows) to classes through the annotations' order (= proj.ids order).
-        lut = np.zeros(int(proj.ids.max()) + 2, np.uint16)
-        lut[proj.ids + 1] = [a["category_id"] for a in anns]
-        cls_img = lut[proj.labels + 1]
-    else:
-        for a in anns:
-            cls_img[coco_io.rle_to_mask(a["segmentation"])] = a["category_id"]
-    boxes = np.array([a["bbox"] for a in anns], np.float64).reshape(-1, 4)
-    texts = [f"{classes[a['category_id'] - 1]} #{a['instance_id']}" for a in anns]
-    recorder.log_frame(i, rec.stamp_ns, intr, rec.T_world_cam, ds.root / rec.rgb, cls_img, boxes,
-                       np.array([a["category_id"] for a in anns], np.int64), texts)
 
 
 def load_labels(path: Path | str) -> dict:

@@ -37,7 +37,7 @@ import numpy as np
 from lookaround_cli.geometry.camera import Intrinsics
 from lookaround_cli.mapping.instances import Instances
 from lookaround_cli.labeling.rle import encode_label_image
-from lookaround_cli.mapping.voxel_map import pack_keys, unpack_keys
+from lookaround_cli.mapping.voxel_map import outer_sum, pack_keys, unpack_keys
 
 #: Depth quantum of the z-buffer keys (m).
 Z_QUANTUM = 1e-4
@@ -176,7 +176,7 @@ class VoxelLookup:
         ci = np.empty((h, w), np.int32)
         tmp = np.empty((h, w), bool)
         for a in range(3):
-            np.add((R[a, 0] * rx).astype(np.float32)[None, :], (R[a, 1] * ry + R[a, 2]).astype(np.float32)[:, None], out=c)
+            outer_sum((R[a, 0] * rx).astype(np.float32), (R[a, 1] * ry + R[a, 2]).astype(np.float32), c)
             c *= depth
             c += np.float32(off[a])
             np.greater_equal(c, 0, out=tmp)

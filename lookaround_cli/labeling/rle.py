@@ -10,6 +10,8 @@ module only adds a vectorised encoder that handles every instance of a frame at 
 
 from __future__ import annotations
 
+import functools
+
 import cv2
 import numpy as np
 
@@ -64,6 +66,12 @@ def encode_counts_many(counts: list[np.ndarray]) -> list[str]:
     return [text[i:j] for i, j in zip([0] + ends[:-1], ends)]
 
 
+@functools.lru_cache(maxsize=16)
+def _empty_counts(n: int) -> str:
+    """Counts string of an all-background RLE of ``n`` pixels (cached: one per image size)."""
+    return encode_counts(np.array([n]))
+
+
 def _column_major(labels: np.ndarray) -> np.ndarray:
     """(H*W,) the label image in column-major order (OpenCV's transpose when it takes the dtype: several times faster)."""
     if labels.dtype in (np.int32, np.uint16, np.int16, np.uint8, np.int8) and labels.size:
@@ -90,14 +98,19 @@ def encode_label_image(labels: np.ndarray, ids: np.ndarray) -> tuple[list[dict],
     ids = np.asarray(ids).reshape(-1)
     boxes = np.zeros((ids.size, 4), np.float64)
     areas = np.zeros(ids.size, np.int64)
-    empty = {"size": [H, W], "counts": encode_counts(np.array([n]))}
+    empty = {"size": [H, W], "counts": _empty_counts(n)}
     if n == 0 or ids.size == 0:
         return [dict(empty) for _ in ids], boxes, areas
     change = np.flatnonzero(flat[1:] != flat[:-1]) + 1
     starts = np.concatenate([[0], change])
     ends = np.concatenate([change, [n]])
     vals = flat[starts]
-    sel = np.flatnonzero(np.isin(vals, ids))
+    if vals.dtype == np.uint8:  # a table look-up, several times faster than np.isin
+        wanted = np.zeros(256, bool)
+        wanted[ids[(ids >= 0) & (ids < 256)].astype(np.intp)] = True
+        sel = np.flatnonzero(wanted[vals])
+    else:
+        sel = np.flatnonzero(np.isin(vals, ids))
     sel = sel[np.argsort(vals[sel], kind="stable")]
     sv = vals[sel]
     sorted_ids = np.sort(ids)

@@ -6,7 +6,7 @@ choices and say so.
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, fields, replace
+from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
 ClassRule = Literal["max", "mean"]
@@ -94,16 +94,3 @@ class MapConfig:
     def to_dict(self) -> dict[str, Any]:
         """JSON-serialisable dict of all fields."""
         return asdict(self)
-
-    @staticmethod
-    def from_dict(d: dict[str, Any]) -> "MapConfig":
-        """Build from a dict; unknown keys raise ``ValueError`` (a typo must not be ignored)."""
-        names = {f.name for f in fields(MapConfig)}
-        unknown = set(d) - names
-        if unknown:
-            raise ValueError(f"unknown map config keys: {sorted(unknown)}")
-        return MapConfig(**d)
-
-    def with_(self, **changes: Any) -> "MapConfig":
-        """A copy with some fields changed."""
-        return replace(self, **changes)

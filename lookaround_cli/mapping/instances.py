@@ -14,11 +14,12 @@ from scipy import sparse
 from scipy.sparse import csgraph
 
 from lookaround_cli.mapping.config import ClassRule
-from lookaround_cli.mapping.voxel_map import KEY_OFFSET, PROB_SCALE, SemanticVoxelMap, pack_keys, unpack_keys
+from lookaround_cli.mapping.voxel_map import (KEY_OFFSET, PROB_SCALE, SemanticVoxelMap, VoxelArrays, classify_voxels,
+                                              pack_keys, unpack_keys)
 
 # The 13 neighbour offsets with (dx, dy, dz) lexicographically positive: together with their
 # negatives, the 26-neighbourhood; each undirected edge is generated once.
-_HALF_26 = np.array([(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)
+HALF_26 = np.array([(dx, dy, dz) for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)
                      if (dx, dy, dz) > (0, 0, 0)], dtype=np.int64)
 
 
@@ -130,7 +131,7 @@ def _label_sparse(keys: np.ndarray, ijk: np.ndarray, classes: np.ndarray) -> np.
     """26-connected same-class components on the voxel graph (no dense grid); keys sorted."""
     n = keys.size
     rows, cols = [], []
-    for off in _HALF_26:
+    for off in HALF_26:
         nb = ijk + off
         ok = np.all((nb >= -KEY_OFFSET) & (nb < KEY_OFFSET), axis=1)
         src = np.flatnonzero(ok)
@@ -202,29 +203,55 @@ def extract_instances(vmap: SemanticVoxelMap, rule: ClassRule | None = None, min
     new_id[kept] = np.arange(int(kept.sum()))
     inst = new_id[comp]
     m = inst >= 0
-    sel, keys, cls, inst = sel[m], keys[m], cls[m], inst[m]
+    sel, cls, inst = sel[m], cls[m], inst[m]
     order = np.argsort(inst, kind="stable")
-    sel, keys, cls, inst = sel[order], keys[order], cls[order], inst[order]
+    sel, cls, inst = sel[order], cls[order], inst[order]
     voxel_count = np.bincount(inst)
+    return instances_from_rows(v, sel, voxel_count, vmap.voxel_size, classes=cls[np.cumsum(voxel_count) - voxel_count])
+
+
+def instances_from_rows(v: VoxelArrays, rows: np.ndarray, voxel_count: np.ndarray, voxel_size: float,
+                        classes: np.ndarray | None = None, rule: ClassRule = "max",
+                        include_background: bool = False) -> Instances:
+    """Instances made of consecutive runs of map voxels: their sums, bounds and (optionally) classes.
+
+    Args:
+        v: the map's voxels (:meth:`SemanticVoxelMap.voxels`).
+        rows: (S,) rows of ``v`` of every instance's voxels, instance 0's first, each instance's
+            in key order.
+        voxel_count: (U,) voxels per instance (``rows`` holds ``voxel_count[0]`` rows of instance 0...).
+        voxel_size: voxel edge (m).
+        classes: (U,) the instances' classes 1..K; None: the class rule ``rule`` over each
+            instance's voxels as one (:func:`~lookaround_cli.mapping.voxel_map.classify_voxels` of
+            their per-class maxima and mean probabilities, ``include_background`` as there; so an
+            instance may come out as background, 0).
+        rule: see ``classes``.
+        include_background: see ``classes``.
+
+    Returns:
+        The instances (consistent probabilities = the mean of their voxels' observations).
+    """
     offsets = np.concatenate([[0], np.cumsum(voxel_count)]).astype(np.int64)
     starts = offsets[:-1]
-    obs = np.add.reduceat(v.counts[sel], starts)
-    psum = np.add.reduceat(v.prob_fixed[sel].astype(np.float64), starts, axis=0) / PROB_SCALE
+    obs = np.add.reduceat(v.counts[rows], starts)
+    psum = np.add.reduceat(v.prob_fixed[rows].astype(np.float64), starts, axis=0) / PROB_SCALE
     mean_probs = psum / np.maximum(obs, 1)[:, None]
-    ijk = v.ijk[sel]
-    vs = vmap.voxel_size
+    if classes is None:
+        classes = classify_voxels(np.maximum.reduceat(v.prob_max[rows], starts, axis=0), mean_probs, rule,
+                                  include_background)
+    ijk = v.ijk[rows]
     return Instances(
-        classes=cls[starts].copy(),
+        classes=np.asarray(classes, np.int64).copy(),
         mean_probs=mean_probs,
         obs_count=obs,
         voxel_count=voxel_count.astype(np.int64),
-        aabb_min=np.minimum.reduceat(ijk, starts, axis=0) * vs,
-        aabb_max=(np.maximum.reduceat(ijk, starts, axis=0) + 1) * vs,
-        centroid=np.add.reduceat(v.centres[sel], starts, axis=0) / voxel_count[:, None],
-        voxel_keys=keys,
+        aabb_min=np.minimum.reduceat(ijk, starts, axis=0) * voxel_size,
+        aabb_max=(np.maximum.reduceat(ijk, starts, axis=0) + 1) * voxel_size,
+        centroid=np.add.reduceat(v.centres[rows], starts, axis=0) / voxel_count[:, None],
+        voxel_keys=v.keys[rows],
         offsets=offsets,
-        voxel_size=vs,
+        voxel_size=voxel_size,
     )
 
 
-__all__ = ["Instances", "extract_instances", "label_components"]
+__all__ = ["HALF_26", "Instances", "extract_instances", "instances_from_rows", "label_components"]

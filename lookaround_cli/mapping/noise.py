@@ -26,8 +26,8 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike
 
+from lookaround_cli.core.detections import FrameDetections, boxes_from_masks
 from lookaround_cli.geometry.camera import Intrinsics
-from lookaround_cli.mapping.detections import FrameDetections, boxes_from_masks
 
 
 def look_at(eye: ArrayLike, target: ArrayLike, up: ArrayLike = (0.0, 0.0, 1.0)) -> np.ndarray:

@@ -26,11 +26,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from lookaround_cli.config_override import override
+from lookaround_cli.core.detections import FrameDetections
 from lookaround_cli.errors import InputError
 from lookaround_cli.geometry.camera import Intrinsics
 from lookaround_cli.io.atomic import write_bytes_atomic
 from lookaround_cli.mapping.config import ClassRule, MapConfig
-from lookaround_cli.mapping.detections import FrameDetections
 
 KEY_BITS = 21
 KEY_OFFSET = 1 << (KEY_BITS - 1)
@@ -229,6 +230,25 @@ def _frame_grid(depth_max: float, intr: Intrinsics, T_world_cam: np.ndarray,
     return base, dims
 
 
+def outer_sum(row: np.ndarray, col: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """``out[v, u] = col[v] + row[u]`` in float32, written in place.
+
+    The same values as ``np.add(row[None, :], col[:, None], out=out)`` (addition commutes
+    exactly), about twice as fast: a broadcast copy of the column, then a row add.
+
+    Args:
+        row: (W,) float32.
+        col: (H,) float32.
+        out: (H, W) float32, overwritten.
+
+    Returns:
+        ``out``.
+    """
+    np.copyto(out, col[:, None])
+    out += row[None, :]
+    return out
+
+
 def voxel_index_image(depth: np.ndarray, intr: Intrinsics, T_world_cam: np.ndarray, voxel_size: float,
                       base: np.ndarray, dims: np.ndarray) -> np.ndarray:
     """Frame-local linear voxel index of every pixel's back-projected point.
@@ -258,7 +278,7 @@ def voxel_index_image(depth: np.ndarray, intr: Intrinsics, T_world_cam: np.ndarr
     lin: np.ndarray | None = None
     w = np.empty(depth.shape, np.float32)
     for a in range(3):
-        np.add((R[a, 0] * rx).astype(np.float32)[None, :], (R[a, 1] * ry + R[a, 2]).astype(np.float32)[:, None], out=w)
+        outer_sum((R[a, 0] * rx).astype(np.float32), (R[a, 1] * ry + R[a, 2]).astype(np.float32), w)
         w *= depth
         w += np.float32(off[a])
         # Inside the box every coordinate is >= 1, so truncation is the floor.
@@ -684,7 +704,7 @@ class SemanticVoxelMap:
                 meta = json.loads(z["meta"].tobytes().decode())
                 if meta.get("format") != MAP_FORMAT or int(meta.get("version", 0)) > MAP_FORMAT_VERSION:
                     raise InputError(f"{path}: not a lookaround voxel map of a supported version")
-                vmap = cls(int(meta["num_classes"]), MapConfig.from_dict(meta["config"]))
+                vmap = cls(int(meta["num_classes"]), override(MapConfig(), meta["config"], str(path)))
                 vmap.add_observation(VoxelObservation(z["keys"], z["prob_fixed"], z["counts"], z["prob_max"]))
                 vmap.frames_added = int(meta.get("frames_added", 0))
         except (OSError, KeyError, ValueError) as e:

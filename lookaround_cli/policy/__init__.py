@@ -1,12 +1,13 @@
 """Exploration policies: Look Around (learned), random goals, frontier; PPO training; runners.
 
-Modules (imports point one way: cli -> policy -> mapping/sim):
+Modules (imports point one way: cli -> policy -> sim/detection -> mapping -> core; ``sim`` never
+imports ``policy``):
 
 - :mod:`.config`: typed settings with the paper's defaults (ObservationConfig, RewardConfig,
-  DetectorConfig, ExplorerConfig, SensorConfig, PPOConfig, TrainConfig).
+  DetectorConfig, ExplorerConfig, SensorConfig, PPOConfig, PPOTrainConfig).
 - :mod:`.interface`: the :class:`~.interface.ExplorationBackend` Protocol (simulator, Habitat
   adapter, robot bridge) and :class:`~.interface.SimBackend`.
-- :mod:`.detectors`: detection sources (``gt-noisy`` stand-in, checkpoints) and the per-view cache.
+- :mod:`.detectors`: online detectors (``gt-noisy`` stand-in, checkpoints) and the per-view cache.
 - :mod:`.state`: the robot's maps during an episode (occupancy + semantic voxel map).
 - :mod:`.observation`: the policy's (C, S, S) uint8 top-down observation and action <-> goal.
 - :mod:`.rewards`: disagreement / coverage / seal / curiosity rewards.
@@ -17,6 +18,7 @@ Modules (imports point one way: cli -> policy -> mapping/sim):
 - :mod:`.goals`: goal sources (baselines and learned policies).
 - :mod:`.training`: PPO training with checkpoints, resume and curves.
 - :mod:`.runner`: online runs that write robot logs, and evaluation.
+- :mod:`.record`: ``sim record`` (a goal picker through the explorer, per-step goal schedule).
 - :mod:`.replay`: replay of recorded datasets through the maps and a policy.
 - :mod:`.planner`, :mod:`.baselines`: the planner and the classic goal pickers (simulator issue).
 """

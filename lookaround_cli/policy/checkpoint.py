@@ -119,7 +119,7 @@ def resolve_policy_path(spec: str | Path) -> Path:
     for c in cands:
         if c.is_file():
             return c
-    raise InputError(f"--policy {spec}: no policy file there (expected a policy .pt, a training folder with policy.pt, "
+    raise InputError(f"`policy` {spec}: no policy file there (expected a policy .pt, a training folder with policy.pt, "
                      f"random-goals, frontier, greedy-disagreement or untrained)")
 
 

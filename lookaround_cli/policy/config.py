@@ -189,9 +189,9 @@ class ExplorerConfig:
 
     def __post_init__(self) -> None:
         if self.goal_interval < 1:
-            raise InputError(f"--goal-interval must be at least 1, got {self.goal_interval}")
+            raise InputError(f"explore.goal_interval must be at least 1, got {self.goal_interval}")
         if self.episode_steps < 1:
-            raise InputError(f"--episode-steps must be at least 1, got {self.episode_steps}")
+            raise InputError(f"explore.episode_steps must be at least 1, got {self.episode_steps}")
         if self.replan_every < 1:
             raise InputError(f"replan_every must be at least 1, got {self.replan_every}")
         if not 0 <= self.map_score_threshold <= 1:
@@ -263,7 +263,7 @@ class PPOConfig:
 
 
 @dataclass(frozen=True)
-class TrainConfig:
+class PPOTrainConfig:
     """A training run.
 
     Attributes:
@@ -290,8 +290,8 @@ class TrainConfig:
 
     def __post_init__(self) -> None:
         if self.steps < 1:
-            raise InputError(f"--steps must be at least 1, got {self.steps}")
+            raise InputError(f"explore_train.steps must be at least 1, got {self.steps}")
         if self.envs < 1:
-            raise InputError(f"--envs must be at least 1, got {self.envs}")
+            raise InputError(f"explore_train.envs must be at least 1, got {self.envs}")
         if self.vec not in ("dummy", "subproc"):
-            raise InputError(f"--vec must be dummy or subproc, got {self.vec!r}")
+            raise InputError(f"explore_train.vec must be dummy or subproc, got {self.vec!r}")

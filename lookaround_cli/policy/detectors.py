@@ -1,6 +1,6 @@
 """Detections while exploring, and the per-view cache that makes revisited views free.
 
-Two detection sources implement :class:`DetectionSource`:
+Two online detectors implement :class:`OnlineDetector`:
 
 * :class:`GtNoisyDetections` (``--detector gt-noisy``): the simulator's ground-truth instance
   masks of the task classes with :class:`~lookaround_cli.mapping.noise.ViewDependentNoise` class
@@ -25,9 +25,9 @@ from typing import Protocol
 
 import numpy as np
 
+from lookaround_cli.core.detections import FrameDetections
 from lookaround_cli.errors import InputError
 from lookaround_cli.geometry.camera import Intrinsics
-from lookaround_cli.mapping.detections import FrameDetections
 from lookaround_cli.mapping.noise import ViewDependentNoise
 from lookaround_cli.mapping.voxel_map import VoxelObservation
 from lookaround_cli.policy.config import DetectorConfig
@@ -36,8 +36,12 @@ from lookaround_cli.policy.interface import SensorFrame
 GT_NOISY = "gt-noisy"
 
 
-class DetectionSource(Protocol):
-    """Turns a sensor frame into task-class detections."""
+class OnlineDetector(Protocol):
+    """A detector run on each view the robot sees while exploring.
+
+    Not a recorded dataset's detections, read by frame index: those are a
+    :class:`lookaround_cli.detection.sources.DetectionSource`.
+    """
 
     name: str
 
@@ -154,7 +158,7 @@ class GtNoisyDetections:
         gt = frame.ground_truth
         inst = getattr(gt, "instance", None)
         if inst is None:
-            raise InputError("--detector gt-noisy needs simulator ground truth; use a detector checkpoint for real data")
+            raise InputError("explore.detector.spec gt-noisy needs simulator ground truth; use a detector checkpoint for real data")
         inst = np.asarray(inst)
         ok = (inst > 0) & (inst < self.lut.size)
         task = np.where(ok, inst, 0)
@@ -175,26 +179,31 @@ class CheckpointDetections:
         task_classes: the task classes (default: the checkpoint's / the paper's six).
         score_thresh: detection score threshold (None: the checkpoint's).
         threads: torch CPU threads (None: torch's default).
+        min_score: the caller drops detections scoring less (the explorer's
+            ``map_score_threshold``); see :func:`raise_score_floor`.
     """
 
     def __init__(self, weights: str | Path, task_classes: tuple[str, ...] | None = None,
-                 score_thresh: float | None = None, threads: int | None = 1) -> None:
+                 score_thresh: float | None = None, threads: int | None = 1, min_score: float = 0.0) -> None:
         from lookaround_cli.detection.config import InferenceConfig
         from lookaround_cli.detection.inference import Detector
 
         p = Path(weights)
         if not p.is_file():
-            raise InputError(f"--detector {weights}: no such checkpoint (or use gt-noisy in the simulator)")
+            raise InputError(f"explore.detector.spec {weights}: no such checkpoint (or use gt-noisy in the simulator)")
         self.detector = Detector.from_weights(p, task_classes, config=InferenceConfig(batch_size=1, score_thresh=score_thresh,
                                                                                      threads=threads, device="cpu"))
         self.name = p.stem
+        raise_score_floor(self.detector, min_score)
 
     @classmethod
-    def from_detector(cls, detector, name: str = "detector") -> "CheckpointDetections":
-        """Wrap an already loaded :class:`~lookaround_cli.detection.inference.Detector`."""
+    def from_detector(cls, detector, name: str = "detector", min_score: float = 0.0) -> "CheckpointDetections":
+        """Wrap an already loaded :class:`~lookaround_cli.detection.inference.Detector` (``min_score``:
+        see :func:`raise_score_floor`)."""
         obj = cls.__new__(cls)
         obj.detector = detector
         obj.name = name
+        raise_score_floor(detector, min_score)
         return obj
 
     def detect(self, frame: SensorFrame, view_id: int) -> FrameDetections:
@@ -203,15 +212,45 @@ class CheckpointDetections:
         return self.detector([frame.rgb])[0]
 
 
-def make_detection_source(config: DetectorConfig, instance_classes: np.ndarray | None, num_classes: int,
-                          intrinsics: Intrinsics, task_classes: tuple[str, ...] | None = None, scene=None) -> DetectionSource:
-    """The detection source a :class:`DetectorConfig` names (``scene``: the simulator scene, for a fitted noise model).
+def raise_score_floor(detector, min_score: float) -> bool:
+    """Let the detector skip what its caller drops: detections scoring below ``min_score``.
+
+    With a detector whose labels are the task classes (identity class map), a detection's task
+    score is its model score, so raising the model's box score threshold to ``min_score`` keeps
+    exactly the detections scoring ``>= min_score``: NMS keeps a box only against higher-scoring
+    boxes, which the threshold keeps too, and at most ``detections_per_img`` of them are kept
+    either way. The mask head and mask pasting then run on those few detections only (about 18
+    per 128x96 frame scoring >= 0.05, under 1 scoring >= 0.5 with the compact detector:
+    1.5x faster detection, identical detections, benchmarks/results/explore.md).
+
+    Args:
+        detector: a :class:`~lookaround_cli.detection.inference.Detector`.
+        min_score: the caller's score threshold (0: nothing changes).
+
+    Returns:
+        Whether the threshold was raised (not for a mapped class space, where task scores are
+        sums of model scores, nor when the detector's own threshold is higher).
+    """
+    heads = detector.model.roi_heads
+    # scores > floor  <=>  scores >= min_score, for float32 scores
+    floor = float(np.nextafter(np.float32(min_score), np.float32(0)))
+    if min_score <= 0 or not detector.info.class_map.is_identity or floor <= float(heads.score_thresh):
+        return False
+    heads.score_thresh = floor
+    return True
+
+
+def make_online_detector(config: DetectorConfig, instance_classes: np.ndarray | None, num_classes: int,
+                         intrinsics: Intrinsics, task_classes: tuple[str, ...] | None = None, scene=None,
+                         min_score: float = 0.0) -> OnlineDetector:
+    """The online detector a :class:`DetectorConfig` names (``scene``: the simulator scene, for a fitted noise model;
+    ``min_score``: the caller drops detections scoring less, see :func:`raise_score_floor`).
 
     Raises:
         InputError: ``gt-noisy`` without a scene's instance classes, or a missing checkpoint.
     """
     if config.spec == GT_NOISY:
         if instance_classes is None:
-            raise InputError("--detector gt-noisy works only in the simulator (it needs ground-truth instances)")
+            raise InputError("explore.detector.spec gt-noisy works only in the simulator (it needs ground-truth instances)")
         return GtNoisyDetections(instance_classes, num_classes, config, intrinsics, scene)
-    return CheckpointDetections(config.spec, task_classes, config.score_thresh)
+    return CheckpointDetections(config.spec, task_classes, config.score_thresh, min_score=min_score)

@@ -20,19 +20,19 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
+from lookaround_cli.core.robot import AgentState
 from lookaround_cli.policy.checkpoint import ACTION_SPACE, observation_space
 from lookaround_cli.policy.config import ExplorerConfig, SensorConfig
-from lookaround_cli.policy.detectors import GT_NOISY, DetectionSource, ViewCache, make_detection_source
+from lookaround_cli.policy.detectors import GT_NOISY, OnlineDetector, ViewCache, make_online_detector
 from lookaround_cli.policy.explorer import Explorer
 from lookaround_cli.policy.interface import SimBackend
 from lookaround_cli.policy.observation import ObservationBuilder
 from lookaround_cli.policy.rewards import RewardTracker
 from lookaround_cli.policy.scenes import SceneRef
-from lookaround_cli.sim.agent import AgentState
 
 
 def make_sim_explorer(scene: Any, key: str, config: ExplorerConfig, sensor: SensorConfig, cache: ViewCache | None,
-                      detector: DetectionSource | None = None, **kw: Any) -> Explorer:
+                      detector: OnlineDetector | None = None, **kw: Any) -> Explorer:
     """An :class:`Explorer` over the built-in simulator for one scene.
 
     Args:
@@ -41,7 +41,7 @@ def make_sim_explorer(scene: Any, key: str, config: ExplorerConfig, sensor: Sens
         config: explorer settings.
         sensor: camera settings.
         cache: per-view cache or None.
-        detector: a detection source to reuse (default: made from ``config.detector``).
+        detector: an online detector to reuse (default: made from ``config.detector``).
         **kw: passed to :class:`Explorer` (``on_frame``, ``trace``).
     """
     from lookaround_cli.sim.simulator import SimConfig
@@ -50,8 +50,8 @@ def make_sim_explorer(scene: Any, key: str, config: ExplorerConfig, sensor: Sens
     backend = SimBackend(scene, SimConfig(width=sensor.width, height=sensor.height, noise=sensor.noise, seed=sensor.seed),
                          scene_key=key, color=color)
     if detector is None or config.detector.spec == GT_NOISY:
-        detector = make_detection_source(config.detector, scene.instance_class_lut(), len(scene.classes),
-                                         backend.intrinsics, tuple(scene.classes), scene)
+        detector = make_online_detector(config.detector, scene.instance_class_lut(), len(scene.classes),
+                                        backend.intrinsics, tuple(scene.classes), scene, min_score=config.map_score_threshold)
     return Explorer(backend, detector, config, len(scene.classes), cache, **kw)
 
 
@@ -87,7 +87,7 @@ class ExploreEnv(gym.Env):
         self.cache = ViewCache(self.config.detector.cache_max_views) if self.config.detector.cache else None
         self.rewards = RewardTracker(self.config.reward)
         self._explorers: dict[int, Explorer] = {}
-        self._shared_detector: DetectionSource | None = None
+        self._shared_detector: OnlineDetector | None = None
         self._ex: Explorer | None = None
         self._last_obs: np.ndarray | None = None
         self._seeded = False

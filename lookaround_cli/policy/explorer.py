@@ -1,13 +1,14 @@
 """The macro-step engine: a goal in, the planner drives the robot for up to N steps, maps updated.
 
 One :class:`Explorer` serves the gymnasium environment (training), the online runner (``explore
-run``) and evaluation, so all goal policies (learned, random goals, frontier) are driven the same
-way: at each decision point a goal is chosen; the planner
+run``), evaluation and ``sim record`` (:mod:`.record`, which keeps its per-step goal schedule on
+:meth:`Explorer.next_action` / :meth:`Explorer.act`), so all goal policies (learned, random
+goals, frontier) are driven the same way: at each decision point a goal is chosen; the planner
 (:class:`~lookaround_cli.policy.planner.Planner`, on the robot's own occupancy grid) turns it into
 forward/turn actions for at most ``goal_interval`` steps; the macro-step ends early when the goal
 is reached or turns out unreachable (after at least one action, so every macro-step advances the
 clock); the episode ends after ``episode_steps`` actions. Every frame goes into the robot's maps
-(:class:`~.state.ExplorationMap`) through the detection source and the per-view cache.
+(:class:`~.state.ExplorationMap`) through the online detector and the per-view cache.
 """
 
 from __future__ import annotations
@@ -19,15 +20,15 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lookaround_cli.mapping.detections import FrameDetections
+from lookaround_cli.core.detections import FrameDetections
+from lookaround_cli.core.robot import Action, AgentState
 from lookaround_cli.mapping.occupancy import OccupancyGrid
 from lookaround_cli.mapping.voxel_map import VoxelObservation, observe_frame
 from lookaround_cli.policy.config import ExplorerConfig
-from lookaround_cli.policy.detectors import DetectionSource, ViewCache, view_id_of, view_key
+from lookaround_cli.policy.detectors import OnlineDetector, ViewCache, view_id_of, view_key
 from lookaround_cli.policy.interface import ExplorationBackend, SensorFrame
 from lookaround_cli.policy.planner import Planner, PlannerConfig, PlanStatus
 from lookaround_cli.policy.state import ExplorationMap
-from lookaround_cli.sim.agent import Action, AgentState
 
 FrameHook = Callable[[SensorFrame], None]
 
@@ -98,7 +99,8 @@ class Explorer:
 
     Args:
         backend: the simulator or robot.
-        detector: the detection source.
+        detector: the online detector; None maps occupancy only (no detections, an empty
+            voxel map), as ``sim record`` drives.
         config: macro-step and map settings.
         num_classes: K.
         cache: per-view cache (None: detect every frame).
@@ -107,7 +109,7 @@ class Explorer:
             extraction per step).
     """
 
-    def __init__(self, backend: ExplorationBackend, detector: DetectionSource, config: ExplorerConfig, num_classes: int,
+    def __init__(self, backend: ExplorationBackend, detector: OnlineDetector | None, config: ExplorerConfig, num_classes: int,
                  cache: ViewCache | None = None, on_frame: FrameHook | None = None, trace: bool = False) -> None:
         self.backend = backend
         self.detector = detector
@@ -159,7 +161,9 @@ class Explorer:
         return frame
 
     # ------------------------------------------------------------------------ frames
-    def _voxel_obs(self, frame: SensorFrame) -> VoxelObservation:
+    def _voxel_obs(self, frame: SensorFrame) -> VoxelObservation | None:
+        if self.detector is None:
+            return None
         cfg = self.config.detector
         key = view_key(self.backend.scene_key, frame.T_world_cam, cfg.cache_xy_m, cfg.cache_yaw_deg)
         use_cache = self.cache is not None and bool(self.backend.scene_key)
@@ -202,7 +206,21 @@ class Explorer:
         self._since_replan = 0
         self.planner.set_goal(self.planner.goal)  # drop the cached distance field
 
-    def _next_action(self, goal: np.ndarray | None) -> tuple[Action, str]:
+    def set_goal(self, goal: np.ndarray | None) -> None:
+        """Give the planner a new goal (2,) (m), or None; the next plan starts from the live map."""
+        self.planner.set_goal(goal)
+        self._plan_grid = None
+
+    def next_action(self, goal: np.ndarray | None) -> tuple[Action, str]:
+        """The planner's action towards the goal last given to :meth:`set_goal`, and its status.
+
+        Args:
+            goal: that goal (2,) (m), or None (no goal: the robot looks around).
+
+        Returns:
+            The action and ``moving``; or ``TURN_LEFT`` (look around) and ``no-goal`` (``goal``
+            is None), ``reached`` or ``unreachable``.
+        """
         if goal is None:
             return Action.TURN_LEFT, "no-goal"
         assert self.map is not None
@@ -255,39 +273,47 @@ class Explorer:
         assert self.map is not None, "call reset() first"
         budget = min(self.config.goal_interval if max_steps is None else int(max_steps), self.steps_left)
         g = None if goal is None else np.asarray(goal, np.float64).reshape(2)
-        self.planner.set_goal(g)
-        self._plan_grid = None
+        self.set_goal(g)
         start = self.state
         target = g
         status, taken, bumps = "budget", 0, 0
         for k in range(budget):
-            action, st = self._next_action(target)
+            action, st = self.next_action(target)
             if st == "unreachable" and k == 0 and target is not None:
                 t = time.perf_counter()
                 near = self.nearest_reachable(target)
                 self.timing.plan += time.perf_counter() - t
                 if near is not None and np.linalg.norm(near - self.state.xy) > self.planner.config.goal_radius_m:
                     target = near
-                    self.planner.set_goal(target)
-                    self._plan_grid = None
-                    action, st = self._next_action(target)
+                    self.set_goal(target)
+                    action, st = self.next_action(target)
             if st != "moving" and k > 0:
                 status = st
                 break
-            before = self.state
-            t = time.perf_counter()
-            frame = self.backend.step(action)
-            self.timing.sensor += time.perf_counter() - t
-            self.steps += 1
+            frame = self.act(action)
             taken += 1
-            if frame.collided:
-                bumps += 1
-                self.map.mark_collision(frame.state.xy, before.yaw)
-                self._plan_grid = None
-            self._ingest(frame)
+            bumps += int(frame.collided)
             if st != "moving":
                 status = st
                 break
         ms = MacroStep(g, start, taken, status, bumps, target)
         self.log.macro.append(ms)
         return ms
+
+    def act(self, action: Action) -> SensorFrame:
+        """Apply one action: the backend moves, a blocked motion marks the cells ahead, the new frame is mapped.
+
+        Returns:
+            The new frame.
+        """
+        assert self.map is not None, "call reset() first"
+        before = self.state
+        t = time.perf_counter()
+        frame = self.backend.step(action)
+        self.timing.sensor += time.perf_counter() - t
+        self.steps += 1
+        if frame.collided:
+            self.map.mark_collision(frame.state.xy, before.yaw)
+            self._plan_grid = None
+        self._ingest(frame)
+        return frame

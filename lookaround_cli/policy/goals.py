@@ -16,16 +16,18 @@ All of them see only the robot's own maps (:class:`~.state.ExplorationMap`) and 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
 from lookaround_cli.errors import InputError
 from lookaround_cli.policy.baselines import GOAL_PICKERS, BaselineConfig, GoalPicker, make_goal_picker
-from lookaround_cli.policy.checkpoint import LoadedPolicy, load_policy
 from lookaround_cli.policy.observation import ObservationBuilder
 from lookaround_cli.policy.planner import PlannerConfig
 from lookaround_cli.policy.state import ExplorationMap
+
+if TYPE_CHECKING:  # torch loads only when a learned policy is used (``sim record`` needs none)
+    from lookaround_cli.policy.checkpoint import LoadedPolicy
 
 
 class GoalSource(Protocol):
@@ -117,12 +119,12 @@ def untrained_policy(seed: int = 0) -> LoadedPolicy:
     """
     import torch
 
-    from lookaround_cli.policy.checkpoint import build_policy
-    from lookaround_cli.policy.config import ObservationConfig, TrainConfig
+    from lookaround_cli.policy.checkpoint import LoadedPolicy, build_policy
+    from lookaround_cli.policy.config import ObservationConfig, PPOTrainConfig
     from lookaround_cli.policy.training import policy_kwargs_for
 
     obs = ObservationConfig()
-    kw = policy_kwargs_for(TrainConfig())
+    kw = policy_kwargs_for(PPOTrainConfig())
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(int(seed))
         pol = build_policy(obs, kw)
@@ -161,4 +163,6 @@ def make_goal_source(spec: str, agent_radius_m: float = 0.18, turn_deg: float = 
         src = LearnedGoals(untrained_policy(seed), grid_cell_m, deterministic)
         src.name = spec
         return src
+    from lookaround_cli.policy.checkpoint import load_policy
+
     return LearnedGoals(load_policy(spec), grid_cell_m, deterministic)

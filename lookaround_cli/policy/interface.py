@@ -31,8 +31,8 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from lookaround_cli.core.robot import Action, AgentState
 from lookaround_cli.geometry.camera import Intrinsics
-from lookaround_cli.sim.agent import Action, AgentState
 
 
 @dataclass

@@ -19,8 +19,8 @@ import numpy as np
 import skfmm
 from scipy import ndimage
 
+from lookaround_cli.core.robot import Action, wrap_angle
 from lookaround_cli.mapping.occupancy import OccupancyGrid
-from lookaround_cli.sim.agent import Action, wrap_angle
 
 
 @dataclass

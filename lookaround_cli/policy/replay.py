@@ -53,7 +53,7 @@ def pick_detections(ds: Dataset, name: str | None) -> str:
         return have[0]
     if not have:
         raise InputError(f"{ds.root}: no detections; run `lookaround detect {ds.root} --detector NAME --weights ...` first")
-    raise InputError(f"{ds.root}: several detections ({', '.join(have)}); choose one with --detections")
+    raise InputError(f"{ds.root}: several detections ({', '.join(have)}); choose one with `detections`")
 
 
 def estimate_floor_z(ds: Dataset, indices: list[int], max_frames: int = 12, percentile: float = 2.0) -> float:

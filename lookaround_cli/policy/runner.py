@@ -21,7 +21,6 @@ from __future__ import annotations
 import csv
 import io
 import math
-import shutil
 import time
 import zlib
 from collections.abc import Callable
@@ -33,6 +32,7 @@ import numpy as np
 
 from lookaround_cli import __version__
 from lookaround_cli.config_file import to_jsonable
+from lookaround_cli.core.robot import AgentState
 from lookaround_cli.errors import InputError
 from lookaround_cli.io.atomic import write_bytes_atomic, write_json_atomic
 from lookaround_cli.policy.config import ExplorerConfig, RewardConfig, SensorConfig
@@ -42,7 +42,6 @@ from lookaround_cli.policy.explorer import Explorer
 from lookaround_cli.policy.goals import GoalSource
 from lookaround_cli.policy.pictures import save_episode_picture, save_trace_picture
 from lookaround_cli.policy.rewards import RewardTracker
-from lookaround_cli.sim.agent import AgentState
 
 Progress = Callable[[int, int], None]
 
@@ -153,49 +152,28 @@ def run_online(scene: Any, scene_key: str, out: Path | str, source: GoalSource, 
     Raises:
         InputError, OutputExistsError: bad options or an existing output.
     """
-    from lookaround_cli.io.coco import annotations_from_instances, make_coco, make_image
-    from lookaround_cli.policy.detectors import make_detection_source
-    from lookaround_cli.policy.interface import SimBackend
-    from lookaround_cli.sim import recorder as rec
-    from lookaround_cli.sim.topdown import draw_trajectory, render_topdown
+    from lookaround_cli.policy.detectors import make_online_detector
+    from lookaround_cli.policy.interface import SensorFrame, SimBackend
+    from lookaround_cli.sim.recorder import FORMATS, LogRecorder, RecordConfig
 
-    if fmt not in rec.FORMATS:
-        raise InputError(f"unknown --format {fmt!r}; choose one of: {', '.join(rec.FORMATS)}")
+    if fmt not in FORMATS:
+        raise InputError(f"unknown record.fmt {fmt!r}; choose one of: {', '.join(FORMATS)}")
     out = Path(out)
     backend = SimBackend(scene, sim_config, scene_key=scene_key, color=True)
-    sim = backend.sim
-    detector = make_detection_source(config.detector, scene.instance_class_lut(), len(scene.classes), backend.intrinsics,
-                                     tuple(scene.classes), scene)
+    detector = make_online_detector(config.detector, scene.instance_class_lut(), len(scene.classes), backend.intrinsics,
+                                    tuple(scene.classes), scene, min_score=config.map_score_threshold)
     ep_name = episode or f"sim-{scene.meta.get('style', 'scene')}-{scene.meta.get('seed', 0)}-{source.name}"
-    rcfg = rec.RecordConfig(steps=config.episode_steps, policy=source.name, goal_interval=config.goal_interval, fmt=fmt,
-                            compressed=compressed, episode=ep_name, overwrite=overwrite)
-    target = rec._prepare(out, overwrite) if fmt == "ros2" else out
+    rcfg = RecordConfig(steps=config.episode_steps, policy=source.name, goal_interval=config.goal_interval, fmt=fmt,
+                        compressed=compressed, episode=ep_name, overwrite=overwrite)
     source_meta = {"simulator": f"lookaround {__version__}", "scene": dict(scene.meta), "policy": source.name,
                    "steps": config.episode_steps, "noise": sim_config.noise, "pose_source": "simulator ground truth",
                    "explore": {"detector": config.detector.spec, "goal_interval": config.goal_interval}}
-    sink = rec._Sink(fmt, target, sim, rcfg, ep_name, source_meta)
-    lut = scene.instance_class_lut()
-    min_area = rec.min_area_for(sim_config.width, sim_config.height)
-    from lookaround_cli.sim.view_factors import ViewFactorProbe
-
-    probe = ViewFactorProbe(scene)  # per-annotation viewing conditions (annotations[].view)
-    images: list[dict] = []
-    anns: list[dict] = []
-    traj: list[np.ndarray] = []
-    yaws: list[float] = []
-
-    def on_frame(frame) -> None:
-        obs = frame.ground_truth
-        k = len(images)
-        sink.write(obs)
-        images.append(make_image(k, sim_config.width, sim_config.height, "", stamp_ns=int(obs.stamp_ns), step=int(obs.step)))
-        anns.extend(probe.annotate(annotations_from_instances(obs.instance, lut, k, len(anns) + 1, min_area),
-                                   obs.instance, obs.depth_clean, obs.T_world_cam, sim.intrinsics))
-        traj.append(frame.state.xy)
-        yaws.append(frame.state.yaw)
-
+    rec = LogRecorder(scene, backend.sim, out, rcfg, ep_name, source_meta)
     cache = ViewCache(config.detector.cache_max_views) if config.detector.cache else None
-    from lookaround_cli.policy.explorer import Explorer
+
+    def on_frame(frame: SensorFrame) -> None:
+        assert frame.ground_truth is not None  # the simulator's observation (SimBackend)
+        rec.add(frame.ground_truth, frame.state)
 
     explorer = Explorer(backend, detector, config, len(scene.classes), cache, on_frame=on_frame, trace=True)
     seed = int(sim_config.seed)
@@ -203,26 +181,14 @@ def run_online(scene: Any, scene_key: str, out: Path | str, source: GoalSource, 
     try:
         decisions = run_episode(explorer, source, np.random.default_rng([seed, 2]), config.reward,
                                 AgentState(*start) if start is not None else None, seed, progress)
-        if fmt == "dataset":
-            for im, name in zip(images, sink.file_names):
-                im["file_name"] = name
-        coco = make_coco(images, anns, scene.classes,
-                         rec._gt_images_info(scene, sim, {"policy": source.name, "episode": ep_name, "format": fmt}))
-        goals = np.array([d.goal for d in decisions if d.goal is not None])
-        pic = draw_trajectory(render_topdown(scene, labels=True), np.array(traj), np.array(yaws),
-                              goals=goals if len(goals) else None)
-        sink.close(coco, pic)
+        rec.close(source.name, [np.array(d.goal) for d in decisions if d.goal is not None])
     except BaseException:
-        sink.abort()
-        if fmt == "ros2":
-            shutil.rmtree(target.parent, ignore_errors=True)
+        rec.abort()
         raise
-    if fmt == "ros2":
-        rec._finish(target, out)
     assert explorer.map is not None
     m = explorer.map.metrics()
-    summary = {"policy": source.name, "scene": scene_key, "frames": len(images), "steps": explorer.steps,
-               "goals": len(decisions), "ground_truth_masks": len(anns), "wall_s": round(time.time() - t0, 2),
+    summary = {"policy": source.name, "scene": scene_key, "frames": len(rec.images), "steps": explorer.steps,
+               "goals": len(decisions), "ground_truth_masks": len(rec.anns), "wall_s": round(time.time() - t0, 2),
                **{k: round(v, 4) for k, v in m.items()}, "explorer": to_jsonable(config),
                "sim": to_jsonable(sim_config)}
     _write_extras(out / "explore", explorer, decisions, f"{source.name} in {scene_key}", summary)

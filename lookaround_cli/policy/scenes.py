@@ -91,7 +91,7 @@ def parse_scenes(specs: list[str]) -> list[SceneRef]:
             continue
         m = _SPEC.match(spec)
         if not m:
-            raise InputError(f"--scenes {spec}: not a scene folder (no scene.json) nor a spec like source:1-8")
+            raise InputError(f"`scenes` {spec}: not a scene folder (no scene.json) nor a spec like source:1-8")
         style = m.group("style")
         get_style(style)  # raises on unknown styles
         rooms = int(m.group("rooms")) if m.group("rooms") else None

@@ -2,7 +2,7 @@
 
 Output folder layout (``explore train --out DIR``)::
 
-    config.json                 the resolved TrainConfig, scenes, the command and every command
+    config.json                 the resolved PPOTrainConfig, scenes, the command and every command
                                 that ran in the folder (``commands``: the first run, then each --resume)
     train_log.jsonl             one line per finished episode: cumulative steps, return, final
                                 disagreement, explored area...
@@ -36,7 +36,7 @@ from lookaround_cli.config_file import to_jsonable
 from lookaround_cli.errors import InputError, OutputExistsError
 from lookaround_cli.io.atomic import write_bytes_atomic, write_json_atomic
 from lookaround_cli.policy.checkpoint import export_policy
-from lookaround_cli.policy.config import TrainConfig
+from lookaround_cli.policy.config import PPOTrainConfig
 from lookaround_cli.policy.scenes import SceneRef
 
 Progress = Callable[[int, int], None]
@@ -63,7 +63,7 @@ class TrainResult:
     stopped_early: bool = False
 
 
-def policy_kwargs_for(cfg: TrainConfig) -> dict[str, Any]:
+def policy_kwargs_for(cfg: PPOTrainConfig) -> dict[str, Any]:
     """GoalMapPolicy arguments of a config (JSON-serialisable: stored in policy.pt).
 
     New runs use the standardised goal map (``heat_norm``, see :mod:`.network`), which keeps a
@@ -84,7 +84,7 @@ def _with_defaults(old: Any, new: Any) -> Any:
     return old
 
 
-def _resumed_config(cfg: TrainConfig, old: dict[str, Any], path: Path) -> TrainConfig:
+def _resumed_config(cfg: PPOTrainConfig, old: dict[str, Any], path: Path) -> PPOTrainConfig:
     """The config a resumed run continues with: the new step budget and run options, the recorded rest.
 
     The checkpoint holds the PPO hyper-parameters it was trained with (``PPO.load`` restores them),
@@ -96,19 +96,19 @@ def _resumed_config(cfg: TrainConfig, old: dict[str, Any], path: Path) -> TrainC
     """
     from dataclasses import replace
 
-    from lookaround_cli.config_file import apply_to_dataclass
+    from lookaround_cli.config_override import override
 
     if "explorer" in old:
         legacy = {k: v for k, v in LEGACY_EXPLORER.items() if k not in old["explorer"]}
         if legacy:  # recorded before these keys: the run continues as it was trained
             cfg = replace(cfg, explorer=replace(cfg.explorer, **legacy))
         if _with_defaults(old["explorer"], to_jsonable(cfg.explorer)) != to_jsonable(cfg.explorer):
-            raise InputError(f"--resume: the environment settings differ from {path}; use the same options")
+            raise InputError(f"`resume=True`: the environment settings differ from {path}; use the same options")
     old_ppo = dict(old.get("ppo") or {})
     if old_ppo and "heat_norm" not in old_ppo:  # recorded before the goal-map fix: its network has raw logits
         old_ppo.update(heat_norm=False, log_beta_init=0.0)
-    ppo = apply_to_dataclass(cfg.ppo, old_ppo, f"{path} ppo")
-    sensor = apply_to_dataclass(cfg.sensor, old.get("sensor") or {}, f"{path} sensor")
+    ppo = override(cfg.ppo, old_ppo, f"{path} ppo")
+    sensor = override(cfg.sensor, old.get("sensor") or {}, f"{path} sensor")
     return replace(cfg, ppo=ppo, sensor=sensor, seed=int(old.get("seed", cfg.seed)))
 
 
@@ -240,7 +240,7 @@ def reward_curve_points(rows: list[dict], reward_kind: str) -> dict[str, Any]:
             "points": [{k: r[k] for k in keys if k in r} for r in rows]}
 
 
-def train(scenes: list[SceneRef], out: Path | str, config: TrainConfig | None = None, resume: bool = False,
+def train(scenes: list[SceneRef], out: Path | str, config: PPOTrainConfig | None = None, resume: bool = False,
           overwrite: bool = False, progress: Progress | None = None, scene_cache_dir: str | None = None,
           command: str | None = None) -> TrainResult:
     """Train a goal policy with PPO.
@@ -269,17 +269,17 @@ def train(scenes: list[SceneRef], out: Path | str, config: TrainConfig | None = 
     from lookaround_cli.policy.network import GoalMapPolicy
     from lookaround_cli.policy.pictures import save_reward_curve
 
-    cfg = config or TrainConfig()
+    cfg = config or PPOTrainConfig()
     run = Path(out)
     ck = run / "checkpoints"
     state = _progress_state(ck / "progress.json") if resume else {}
     if resume and not (ck / "latest.zip").is_file():
-        raise InputError(f"--resume: no checkpoint in {ck} (train without --resume first)")
+        raise InputError(f"`resume=True`: no checkpoint in {ck} (train without `resume=True` first)")
     if not resume and run.exists() and any(run.iterdir()):
         from lookaround_cli.io.output_dir import output_kind, prepare_output_dir
 
         if not overwrite and output_kind(run) == "explore-train":
-            raise OutputExistsError(f"{run}: output exists; choose another --out, pass --resume to continue or --overwrite")
+            raise OutputExistsError(f"{run}: output exists; choose another `out`, pass `resume=True` to continue or `overwrite=True`")
         prepare_output_dir(run, overwrite, ("explore-train",))
         shutil.rmtree(run)
     run.mkdir(parents=True, exist_ok=True)
@@ -313,7 +313,7 @@ def train(scenes: list[SceneRef], out: Path | str, config: TrainConfig | None = 
     done = int(state.get("frames", 0))
     episodes = int(state.get("episodes", 0))
     if resume and done >= cfg.steps:
-        raise InputError(f"--resume: {done} steps already done; raise --steps above that to train more")
+        raise InputError(f"`resume=True`: {done} steps already done; raise explore_train.steps above that to train more")
     if not resume and (run / "train_log.jsonl").exists():
         (run / "train_log.jsonl").unlink()
     cb = _TrainCallback(run, cfg.steps, done, episodes, cfg.checkpoint_every, progress)

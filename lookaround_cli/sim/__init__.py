@@ -12,7 +12,8 @@ Modules (one job each):
 * ``navigation``: ground-truth navigable floor (:class:`navigation.NavGrid`).
 * ``materials``, ``renderer``, ``noise``: textures, the ray-cast RGB-D + labels renderer, sensor noise.
 * ``agent``, ``simulator``, ``env``: the cylinder robot, the simulator, the gymnasium env.
-* ``driver``, ``recorder``: goal-policy driving and recording (ROS 2 MCAP bag or dataset, test sets).
+* ``recorder``: writing runs as robot logs (ROS 2 MCAP bag or dataset) and test sets; the driving is
+  :mod:`lookaround_cli.policy.record`'s (``sim`` never imports ``policy``).
 * ``photo_views``: photo-like views (eye height, front or three-quarter, untruncated, unoccluded), the
   view-dependent family's detector pretraining data.
 * ``topdown``, ``pictures``: pictures for people.

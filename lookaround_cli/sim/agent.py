@@ -10,24 +10,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, replace
-from enum import IntEnum
 
 import numpy as np
 
+from lookaround_cli.core.robot import Action, AgentState, MoveResult, wrap_angle
 from lookaround_cli.errors import InputError
 from lookaround_cli.sim.navigation import NavGrid
 
 #: Rotation taking optical-frame vectors into ``camera_link`` (columns: optical x, y, z in link axes).
 R_LINK_OPTICAL = np.array([[0.0, 0.0, 1.0], [-1.0, 0.0, 0.0], [0.0, -1.0, 0.0]])
-
-
-class Action(IntEnum):
-    """Discrete actions (the paper's action set plus stop)."""
-
-    STOP = 0
-    FORWARD = 1
-    TURN_LEFT = 2
-    TURN_RIGHT = 3
 
 
 @dataclass
@@ -55,41 +46,6 @@ class AgentConfig:
     lateral_noise_std_m: float = 0.01
     turn_noise_std_deg: float = 1.5
     collision_step_m: float = 0.01
-
-
-@dataclass(frozen=True)
-class AgentState:
-    """Planar pose of ``base_link`` in the world: position (m) and heading ``yaw`` (rad, from +x towards +y)."""
-
-    x: float
-    y: float
-    yaw: float
-
-    @property
-    def xy(self) -> np.ndarray:
-        return np.array([self.x, self.y])
-
-
-@dataclass(frozen=True)
-class MoveResult:
-    """What one action did.
-
-    Attributes:
-        action: the action.
-        collided: the motion was stopped by an obstacle.
-        moved_m: distance actually travelled (m).
-        state: the pose afterwards.
-    """
-
-    action: Action
-    collided: bool
-    moved_m: float
-    state: AgentState
-
-
-def wrap_angle(a: float) -> float:
-    """Angle wrapped into [-pi, pi)."""
-    return (a + math.pi) % (2 * math.pi) - math.pi
 
 
 def base_pose(state: AgentState, floor_z: float = 0.0) -> np.ndarray:

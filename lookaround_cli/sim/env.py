@@ -16,7 +16,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from lookaround_cli.sim.agent import Action, AgentState
+from lookaround_cli.core.robot import Action, AgentState
 from lookaround_cli.sim.scene import Scene
 from lookaround_cli.sim.simulator import Observation, SimConfig, Simulator
 

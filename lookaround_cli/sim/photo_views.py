@@ -337,13 +337,13 @@ def write_photoset(scene: Scene, out: Path | str, n: int, config: PhotoViewConfi
     from lookaround_cli.sim.recorder import ground_truth_info, min_area_for
 
     if n < 1:
-        raise InputError(f"--n must be at least 1, got {n}")
+        raise InputError(f"`n` must be at least 1, got {n}")
     cfg = (config or PhotoViewConfig()).validate()
     scfg = sim_config or SimConfig()
     scfg.hfov_deg = cfg.hfov_deg
     out = Path(out)
     if out.exists() and any(out.iterdir()) and not overwrite:
-        raise OutputExistsError(f"{out}: output exists; choose another --out or pass --overwrite")
+        raise OutputExistsError(f"{out}: output exists; choose another `out` or pass `overwrite=True`")
     sim = Simulator(scene, scfg)
     sampler = PhotoViewSampler(scene, sim, cfg, np.random.default_rng([scfg.seed, 7]))
     min_area = min_area_px if min_area_px is not None else min_area_for(scfg.width, scfg.height)

@@ -1,4 +1,8 @@
-"""Recording: drive the agent with a goal policy and write what a robot would log, plus ground truth.
+"""Recording: write what a robot would log, plus ground truth (:class:`LogRecorder`).
+
+The driving is the policy's: ``sim record`` (:func:`lookaround_cli.policy.record.record`) and
+``explore run`` (:func:`lookaround_cli.policy.runner.run_online`) move the agent through the
+:class:`~lookaround_cli.policy.explorer.Explorer` and hand every frame to a :class:`LogRecorder`.
 
 Two outputs:
 
@@ -35,13 +39,12 @@ import cv2
 import numpy as np
 
 from lookaround_cli import __version__
+from lookaround_cli.core.robot import AgentState
 from lookaround_cli.errors import InputError
 from lookaround_cli.io.atomic import write_json_atomic
 from lookaround_cli.io.coco import annotations_from_instances, make_coco, make_image
 from lookaround_cli.io.dataset import DatasetWriter
-from lookaround_cli.policy.baselines import BaselineConfig, make_goal_picker
-from lookaround_cli.sim.agent import AgentState, base_pose
-from lookaround_cli.sim.driver import DriverConfig, GoalDriver
+from lookaround_cli.sim.agent import base_pose
 from lookaround_cli.sim.scene import Scene
 from lookaround_cli.sim.simulator import Observation, SimConfig, Simulator
 from lookaround_cli.sim.topdown import draw_trajectory, render_topdown
@@ -208,93 +211,80 @@ class _Sink:
             self.ds.abort()
 
 
-def record(scene: Scene, out: Path | str, sim_config: SimConfig | None = None, config: RecordConfig | None = None,
-           progress: Progress | None = None) -> RecordSummary:
-    """Drive the agent with a goal policy through ``scene`` and record the run.
+class LogRecorder:
+    """Writes a simulated run as a robot log with ground truth, frame by frame (``sim record`` and ``explore run``).
+
+    The log appears at ``out`` only when :meth:`close` succeeds: a ROS 2 bag is written beside
+    it and renamed into place, the dataset writer is atomic itself; :meth:`abort` leaves nothing.
 
     Args:
-        scene: the scene.
+        scene: the scene (classes, ground-truth instances, top-down picture).
+        sim: the simulator producing the frames (intrinsics and camera mount).
         out: output bag directory (``ros2``) or dataset folder (``dataset``).
-        sim_config: simulator options (image size, noise, seed...).
-        config: recording options.
-        progress: ``progress(done, total)`` callback.
-
-    Returns:
-        A summary.
+        config: recording options (``fmt``, ``compressed``, ``jpeg_quality``, ``min_gt_area_px``,
+            ``overwrite``).
+        episode: episode name.
+        source: the log's source description (``dataset.json``).
 
     Raises:
-        InputError: on bad options; OutputExistsError if ``out`` exists without ``overwrite``.
+        OutputExistsError: if ``out`` exists without ``config.overwrite``.
     """
-    cfg = config or RecordConfig()
-    if cfg.fmt not in FORMATS:
-        raise InputError(f"unknown --format {cfg.fmt!r}; choose one of: {', '.join(FORMATS)}")
-    if cfg.steps < 1:
-        raise InputError(f"--steps must be at least 1, got {cfg.steps}")
-    scfg = sim_config or SimConfig()
-    out = Path(out)
-    sim = Simulator(scene, scfg)
-    dcfg = DriverConfig(goal_interval=cfg.goal_interval)
-    dcfg.planner.agent_radius_m = scfg.agent.radius_m
-    dcfg.planner.turn_deg = scfg.agent.turn_deg
-    picker = make_goal_picker(cfg.policy, BaselineConfig(planner=dcfg.planner))
-    driver = GoalDriver(picker, sim.intrinsics, dcfg, np.random.default_rng([scfg.seed, 2]), scene.floor_z)
-    start = AgentState(*cfg.start) if cfg.start is not None else None
-    episode = cfg.episode or f"sim-{scene.meta.get('style', 'scene')}-{scene.meta.get('seed', 0)}-{cfg.policy}"
-    min_area = cfg.min_gt_area_px if cfg.min_gt_area_px is not None else min_area_for(scfg.width, scfg.height)
-    # ROS 2 bags are written beside the target and renamed into place; the dataset writer is atomic itself.
-    target = _prepare(out, cfg.overwrite) if cfg.fmt == "ros2" else out
-    source = {"simulator": f"lookaround {__version__}", "scene": dict(scene.meta), "policy": cfg.policy,
-              "steps": cfg.steps, "noise": scfg.noise, "pose_source": "simulator ground truth"}
-    sink = _Sink(cfg.fmt, target, sim, cfg, episode, source)
-    lut = scene.instance_class_lut()
-    probe = ViewFactorProbe(scene)  # per-annotation viewing conditions (annotations[].view)
-    images: list[dict] = []
-    anns: list[dict] = []
-    traj, yaws = [], []
-    collisions, length = 0, 0.0
-    try:
-        obs = sim.reset(start)
-        driver.reset(sim.state)
-        total = cfg.steps + 1
-        for k in range(total):
-            sink.write(obs)
-            images.append(make_image(k, scfg.width, scfg.height, "", stamp_ns=int(obs.stamp_ns), step=int(obs.step)))
-            new = annotations_from_instances(obs.instance, lut, k, len(anns) + 1, min_area)
-            probe.annotate(new, obs.instance, obs.depth_clean, obs.T_world_cam, sim.intrinsics)
-            anns += new
-            traj.append(sim.state.xy)
-            yaws.append(sim.state.yaw)
-            if progress is not None:
-                progress(k + 1, total)
-            if k == cfg.steps:
-                break
-            driver.observe(obs.depth, obs.T_world_cam, sim.state)
-            before = sim.state
-            action = driver.act(before)
-            obs, move = sim.step(action)
-            driver.report(move, before)
-            collisions += int(move.collided)
-            length += move.moved_m
+
+    def __init__(self, scene: Scene, sim: Simulator, out: Path, config: RecordConfig, episode: str, source: dict) -> None:
+        self.scene, self.sim, self.out, self.config, self.episode = scene, sim, Path(out), config, episode
+        self.target = _prepare(self.out, config.overwrite) if config.fmt == "ros2" else self.out
+        self.sink = _Sink(config.fmt, self.target, sim, config, episode, source)
+        self.lut = scene.instance_class_lut()
+        w, h = sim.config.width, sim.config.height
+        self.min_area = config.min_gt_area_px if config.min_gt_area_px is not None else min_area_for(w, h)
+        self.probe = ViewFactorProbe(scene)  # per-annotation viewing conditions (annotations[].view)
+        self.images: list[dict] = []
+        self.anns: list[dict] = []
+        self.trajectory: list[np.ndarray] = []
+        self.yaws: list[float] = []
+
+    def add(self, obs: Observation, state: AgentState) -> None:
+        """Write one frame and its ground truth; ``state`` is the robot's pose at it."""
+        k = len(self.images)
+        self.sink.write(obs)
+        self.images.append(make_image(k, self.sim.config.width, self.sim.config.height, "", stamp_ns=int(obs.stamp_ns),
+                                      step=int(obs.step)))
+        new = annotations_from_instances(obs.instance, self.lut, k, len(self.anns) + 1, self.min_area)
+        self.anns += self.probe.annotate(new, obs.instance, obs.depth_clean, obs.T_world_cam, self.sim.intrinsics)
+        self.trajectory.append(state.xy)
+        self.yaws.append(state.yaw)
+
+    def close(self, policy: str, goals: list[np.ndarray]) -> None:
+        """Write the ground truth and ``trajectory.png`` (``goals``: (2,) points drawn on it) and put the log in place."""
+        cfg = self.config
         if cfg.fmt == "dataset":
-            for im, name in zip(images, sink.file_names):
+            for im, name in zip(self.images, self.sink.file_names):
                 im["file_name"] = name
-        coco = make_coco(images, anns, scene.classes,
-                         _gt_images_info(scene, sim, {"policy": cfg.policy, "episode": episode, "format": cfg.fmt}))
-        view = render_topdown(scene, labels=True)
-        pic = draw_trajectory(view, np.array(traj), np.array(yaws), goals=np.array(driver.goals) if driver.goals else None)
-        sink.close(coco, pic)
-    except BaseException:
-        sink.abort()
+        coco = make_coco(self.images, self.anns, self.scene.classes,
+                         _gt_images_info(self.scene, self.sim, {"policy": policy, "episode": self.episode, "format": cfg.fmt}))
+        pic = draw_trajectory(render_topdown(self.scene, labels=True), np.array(self.trajectory), np.array(self.yaws),
+                              goals=np.array(goals) if len(goals) else None)
+        self.sink.close(coco, pic)
         if cfg.fmt == "ros2":
-            shutil.rmtree(target.parent, ignore_errors=True)
-        raise
-    if cfg.fmt == "ros2":
-        _finish(target, out)
-    per_class = {c: 0 for c in scene.classes}
+            _finish(self.target, self.out)
+
+    def abort(self) -> None:
+        """Drop the partial log."""
+        self.sink.abort()
+        if self.config.fmt == "ros2":
+            shutil.rmtree(self.target.parent, ignore_errors=True)
+
+    def per_class(self) -> dict[str, int]:
+        """Ground-truth masks per task class."""
+        return per_class_counts(self.scene.classes, self.anns)
+
+
+def per_class_counts(classes: list[str] | tuple[str, ...], anns: list[dict]) -> dict[str, int]:
+    """Annotations per class name (``category_id`` k is ``classes[k - 1]``)."""
+    out = {c: 0 for c in classes}
     for a in anns:
-        per_class[scene.classes[a["category_id"] - 1]] += 1
-    return RecordSummary(out, len(images), len(anns), collisions, length,
-                         driver.grid.explored_area_m2() if driver.grid is not None else 0.0, len(driver.goals), per_class)
+        out[classes[a["category_id"] - 1]] += 1
+    return out
 
 
 def sample_viewpoints(scene: Scene, sim: Simulator, n: int, rng: np.random.Generator, min_objects: int = 1,
@@ -330,7 +320,7 @@ def write_testset(scene: Scene, out: Path | str, n: int, sim_config: SimConfig |
         InputError: if ``n`` < 1.
     """
     if n < 1:
-        raise InputError(f"--n must be at least 1, got {n}")
+        raise InputError(f"`n` must be at least 1, got {n}")
     scfg = sim_config or SimConfig()
     sim = Simulator(scene, scfg)
     rng = np.random.default_rng([scfg.seed, 3])
@@ -358,14 +348,8 @@ def write_testset(scene: Scene, out: Path | str, n: int, sim_config: SimConfig |
             if progress is not None:
                 progress(k + 1, n)
         ds.write_annotations("ground_truth", make_coco(images, anns, scene.classes, _gt_images_info(scene, sim, {"kind": "testset"})))
-    per_class = {c: 0 for c in scene.classes}
-    for a in anns:
-        per_class[scene.classes[a["category_id"] - 1]] += 1
-    return RecordSummary(out, n, len(anns), 0, 0.0, 0.0, 0, per_class)
+    return RecordSummary(out, n, len(anns), 0, 0.0, 0.0, 0, per_class_counts(scene.classes, anns))
 
 
-# Public names of the recording building blocks (the policy runner records its own episodes).
-LogSink = _Sink
-prepare_log_output = _prepare
-finish_log_output = _finish
+# Public name of the ground-truth header (photo views write their own datasets).
 ground_truth_info = _gt_images_info

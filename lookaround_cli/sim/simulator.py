@@ -12,9 +12,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lookaround_cli.core.robot import Action, AgentState, MoveResult
 from lookaround_cli.errors import InputError
 from lookaround_cli.geometry.camera import Intrinsics
-from lookaround_cli.sim.agent import Action, Agent, AgentConfig, AgentState, MoveResult, base_pose, camera_mount
+from lookaround_cli.sim.agent import Agent, AgentConfig, base_pose, camera_mount
 from lookaround_cli.sim.noise import NoisePool, apply_color_noise, apply_depth_noise
 from lookaround_cli.sim.renderer import RenderConfig, Renderer
 from lookaround_cli.sim.scene import Scene

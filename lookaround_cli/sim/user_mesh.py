@@ -357,7 +357,7 @@ def estimate_floor_z(vertices: np.ndarray, triangles: np.ndarray, bin_m: float =
     z = tri[:, :, 2].mean(1)
     sel = nz > 0.9
     if not sel.any():
-        raise InputError("the mesh has no horizontal surfaces; pass --floor-z")
+        raise InputError("the mesh has no horizontal surfaces; pass mesh.floor_z")
     z, w = z[sel], area[sel]
     lo = z.min()
     bins = np.floor((z - lo) / bin_m).astype(int)
@@ -408,7 +408,7 @@ def load_user_mesh(path: Path | str, options: UserMeshOptions | None = None) -> 
     # Axes and scale.
     up = opt.up_axis if opt.up_axis != "auto" else ("y" if ext in (".glb", ".gltf") else "z")
     if up not in ("y", "z"):
-        raise InputError(f"--up-axis must be y, z or auto, got {opt.up_axis!r}")
+        raise InputError(f"mesh.up_axis must be y, z or auto, got {opt.up_axis!r}")
     V = raw.vertices * float(opt.scale)
     if up == "y":
         V = V @ Y_UP_TO_Z_UP.T

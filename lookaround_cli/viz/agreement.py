@@ -3,12 +3,23 @@
 from __future__ import annotations
 
 import io
+import math
 from typing import Any
 
 #: Factor -> axis title (the keys of :data:`lookaround_cli.evaluation.view_agreement.FACTORS`).
 TITLES = {"distance_m": "viewing distance (m)", "front_angle_deg": "angle to the object's front (deg)",
           "box_inside": "share of the box inside the image\n(truncation; 1 = none)",
           "mask_visible": "visible share of the mask\n(occlusion; 1 = none)"}
+
+
+def bin_label(lo: float, hi: float | None) -> str:
+    """A bin's name for tables and plots: ``[lo, hi)``, open-ended above; a top edge just over 1 or 180 reads as 1 or 180."""
+    if hi is None or not math.isfinite(hi):
+        return f">= {lo:g}"
+    for top in (1.0, 180.0):
+        if top < hi <= top * 1.001:
+            return f"{lo:g} - {top:g}"
+    return f"{lo:g} - {hi:g}"
 
 
 def plot_factor_breakdown(factors: dict[str, list[dict[str, Any]]], title: str = "") -> bytes:
@@ -24,8 +35,6 @@ def plot_factor_breakdown(factors: dict[str, list[dict[str, Any]]], title: str =
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
-
-    from lookaround_cli.evaluation.view_agreement import bin_label
 
     names = list(factors)
     n = max(len(names), 1)

@@ -7,8 +7,8 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from lookaround_cli.core.detections import FrameDetections, boxes_from_masks
 from lookaround_cli.io.atomic import write_bytes_atomic
-from lookaround_cli.mapping.detections import FrameDetections, boxes_from_masks
 from lookaround_cli.viz.colors import class_colors
 
 _FONT = cv2.FONT_HERSHEY_SIMPLEX

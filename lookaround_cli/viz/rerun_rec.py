@@ -35,7 +35,7 @@ def rerun_available() -> bool:
 def require_rerun() -> None:
     """Raise a one-line :class:`InputError` when ``rerun-sdk`` is not installed."""
     if not rerun_available():
-        raise InputError(f"--rerun needs the optional rerun-sdk package, which is not installed: {INSTALL_HINT}")
+        raise InputError(f"`rerun=True` needs the optional rerun-sdk package, which is not installed: {INSTALL_HINT}")
 
 
 def _entity(name: str) -> str:

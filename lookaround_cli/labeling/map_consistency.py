@@ -16,7 +16,8 @@ any class, IoU >= ``iou``, detections scoring >= ``score_threshold``). Per insta
 By default the instances come from the scored detections' own map (labels made with the default
 reconciliation settings); ``labels`` takes instances from an existing label file instead, e.g. the
 off-the-shelf detector's, so that two detectors (before and after fine-tuning) are scored on the
-same objects.
+same objects. (The score lives in ``labeling`` because it runs the labeller; the matching and the
+per-object statistics are the premise measurement's.)
 
 How far to trust it: the consensus is the detector's own, so a detector that is consistently wrong
 scores as well as one that is consistently right, and one that detects little is not punished by
@@ -37,9 +38,15 @@ from typing import Any
 import numpy as np
 
 from lookaround_cli import __version__
+from lookaround_cli.config_override import override
+from lookaround_cli.detection.sources import DetectionSource, open_source
 from lookaround_cli.errors import InputError
 from lookaround_cli.evaluation.view_agreement import (VIEW_COLUMNS, AgreementConfig, ObjectStats, Views, _mean, _median,
                                                       check_report_dir, collect_frame, object_statistics)
+from lookaround_cli.io import coco as coco_io
+from lookaround_cli.io.dataset import Dataset
+from lookaround_cli.labeling.config import LabelConfig
+from lookaround_cli.labeling.pipeline import run_label
 
 FORMAT = "lookaround-map-consistency"
 VERSION = 1
@@ -149,13 +156,13 @@ def _frame_of_images(coco: dict, dataset: Any) -> dict[int, int]:
     return out
 
 
-def collect_instance_views(dataset: Any, source: Any, labels: dict, config: ConsistencyConfig | None = None,
+def collect_instance_views(dataset: Dataset, source: DetectionSource, labels: dict, config: ConsistencyConfig | None = None,
                            progress: Callable[[int, int], None] | None = None) -> Views:
     """Match every instance view of a label file to the frame's detections.
 
     Args:
         dataset: the dataset.
-        source: detection source (:mod:`lookaround_cli.labeling.sources`).
+        source: detection source (:mod:`lookaround_cli.detection.sources`).
         labels: a ``lookaround label`` COCO document (annotations with ``instance_id``; ignore regions skipped).
         config: settings.
         progress: ``progress(done_frames, total_frames)``.
@@ -163,8 +170,6 @@ def collect_instance_views(dataset: Any, source: Any, labels: dict, config: Cons
     Raises:
         InputError: labels without instance ids, or none of whose images is a dataset frame.
     """
-    from lookaround_cli.io import coco as coco_io
-
     cfg = config or ConsistencyConfig()
     mcfg = cfg.matching()
     K = len(source.class_names)
@@ -219,8 +224,8 @@ def analyse_instance_views(views: Views, classes: tuple[str, ...], config: Consi
     return ConsistencyResult(tuple(classes), cfg, views, stats, summarise_instances(stats), per_class, dict(inputs or {}), notes)
 
 
-def measure_map_consistency(dataset: Any, detections: Any, config: ConsistencyConfig | None = None,
-                            labels: Path | str | dict | None = None, label_config: Any = None,
+def measure_map_consistency(dataset: Dataset | Path | str, detections: str | DetectionSource, config: ConsistencyConfig | None = None,
+                            labels: Path | str | dict | None = None, label_config: LabelConfig | None = None,
                             progress: Progress | None = None) -> ConsistencyResult:
     """The label-free consistency score of a detector on a dataset.
 
@@ -236,10 +241,6 @@ def measure_map_consistency(dataset: Any, detections: Any, config: ConsistencyCo
     Raises:
         InputError: unknown detections, labels that do not fit the dataset or the detections' classes.
     """
-    from lookaround_cli.io import coco as coco_io
-    from lookaround_cli.io.dataset import Dataset
-    from lookaround_cli.labeling.sources import open_source
-
     ds = dataset if isinstance(dataset, Dataset) else Dataset(dataset)
     cfg = config or ConsistencyConfig()
     cfg.matching()
@@ -247,11 +248,7 @@ def measure_map_consistency(dataset: Any, detections: Any, config: ConsistencyCo
     classes = tuple(source.class_names)
     notes: list[str] = []
     if labels is None:
-        from lookaround_cli.labeling.config import LabelConfig
-        from lookaround_cli.labeling.pipeline import run_label
-
-        lcfg = label_config or LabelConfig(method="reconciliation")
-        lcfg = lcfg.updated({"artefacts": False})
+        lcfg = override(label_config or LabelConfig(method="reconciliation"), {"artefacts": False})
         with tempfile.TemporaryDirectory(prefix="lookaround-consistency-") as tmp:
             res = run_label(ds, source, Path(tmp) / "instances.json", lcfg, overwrite=True,
                             progress=(lambda st, d, t: progress("map", d, t)) if progress else None)

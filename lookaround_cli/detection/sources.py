@@ -1,4 +1,8 @@
-"""Where the detections that ``label`` consumes come from.
+"""Detection sources: the detections of a recorded dataset, read by frame index.
+
+``label``, the label-free consistency score and the premise measurement read them through a
+:class:`DetectionSource`, which never runs a detector (the explorer's detector on the views it
+renders is a :class:`lookaround_cli.policy.detectors.OnlineDetector`). The names (``--detections``):
 
 - ``NAME``: the detection cache ``DATASET/detections/NAME/`` written by ``lookaround detect``.
 - ``gt``: the ground-truth masks of ``annotations/ground_truth.json`` as confident detections
@@ -25,16 +29,16 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from lookaround_cli.core.detections import FrameDetections, boxes_from_masks
 from lookaround_cli.errors import InputError
 from lookaround_cli.io import coco as coco_io
 from lookaround_cli.io.dataset import Dataset
-from lookaround_cli.mapping.detections import FrameDetections, boxes_from_masks
 
 GT_NAMES = ("gt", "gt-noisy")
 
 
 class DetectionSource(Protocol):
-    """Per-frame detections of a dataset.
+    """Detections of a recorded dataset, by frame index: a detection cache, or ground truth (noisy or not).
 
     Attributes:
         name: the ``--detections`` value.
@@ -293,7 +297,7 @@ class CacheSource:
         self.cache = DetectionCache.open(dataset, name)
         if len(self.cache) != len(dataset):
             raise InputError(f"{self.cache.root}: {len(self.cache)} frames of detections for a dataset of {len(dataset)}; "
-                             f"rerun `lookaround detect` with --overwrite")
+                             f"rerun `lookaround detect ... --overwrite`")
         self.name = name
         self.class_names = tuple(self.cache.class_names)
 
@@ -315,13 +319,13 @@ def parse_source_name(name: str) -> tuple[str, int | None]:
     base, _, arg = name.partition(":")
     if base in GT_NAMES:
         if base == "gt" and arg:
-            raise InputError(f"--detections {name}: 'gt' takes no seed (did you mean gt-noisy:{arg}?)")
+            raise InputError(f"`source` {name}: 'gt' takes no seed (did you mean gt-noisy:{arg}?)")
         if not arg:
             return base, (0 if base == "gt-noisy" else None)
         try:
             return base, int(arg)
         except ValueError:
-            raise InputError(f"--detections {name}: the seed after ':' must be an integer") from None
+            raise InputError(f"`source` {name}: the seed after ':' must be an integer") from None
     return name, None
 
 
@@ -348,7 +352,7 @@ def open_source(dataset: Dataset, name: str, classes: tuple[str, ...] | None, gt
         if gt is None or tuple(gt.classes) != task:
             gt = GroundTruth.load(dataset, task)
         if gt is None:
-            raise InputError(f"--detections {name} needs {dataset.annotation_path('ground_truth')}, which does not exist")
+            raise InputError(f"`source` {name} needs {dataset.annotation_path('ground_truth')}, which does not exist")
         if base == "gt":
             return GroundTruthSource(gt, dataset, gt_confidence)
         return NoisyGroundTruthSource(gt, dataset, int(seed or 0), noise)

@@ -1,4 +1,4 @@
-"""Per-frame detections as the map consumes them (the detector's output contract)."""
+"""Per-frame detections: the detector's output contract, read by the map, the labeller and the policy."""
 
 from __future__ import annotations
 

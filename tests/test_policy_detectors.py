@@ -1,0 +1,78 @@
+"""The checkpoint detector's score floor while exploring (issue 24): skip only what the map drops."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from lookaround_cli.policy.detectors import CheckpointDetections, raise_score_floor
+
+
+def _stub(identity: bool, thresh: float = 0.05) -> SimpleNamespace:
+    heads = SimpleNamespace(score_thresh=thresh)
+    return SimpleNamespace(model=SimpleNamespace(roi_heads=heads), info=SimpleNamespace(class_map=SimpleNamespace(is_identity=identity)))
+
+
+def test_floor_keeps_exactly_the_scores_the_map_keeps() -> None:
+    det = _stub(identity=True)
+    assert raise_score_floor(det, 0.5)
+    floor = det.model.roi_heads.score_thresh
+    # the model keeps scores > floor; the explorer keeps scores >= 0.5: the same float32 scores
+    s = np.array([np.nextafter(np.float32(0.5), np.float32(0)), 0.5, np.nextafter(np.float32(0.5), np.float32(1)), 0.3, 0.9],
+                 np.float32)
+    assert np.array_equal(s > np.float32(floor), s >= np.float32(0.5))
+    assert np.array_equal(s > floor, s >= 0.5)
+
+
+def test_floor_left_alone_for_mapped_classes_higher_thresholds_and_zero() -> None:
+    mapped = _stub(identity=False)
+    assert not raise_score_floor(mapped, 0.5)
+    assert mapped.model.roi_heads.score_thresh == 0.05  # task scores are sums of model scores there
+    high = _stub(identity=True, thresh=0.7)
+    assert not raise_score_floor(high, 0.5)
+    assert high.model.roi_heads.score_thresh == 0.7
+    zero = _stub(identity=True)
+    assert not raise_score_floor(zero, 0.0)
+    assert zero.model.roi_heads.score_thresh == 0.05
+
+
+def test_from_detector_applies_the_floor() -> None:
+    det = _stub(identity=True)
+    src = CheckpointDetections.from_detector(det, "stub", min_score=0.5)
+    assert src.detector is det and src.name == "stub"
+    assert 0.4999 < det.model.roi_heads.score_thresh < 0.5
+    plain = _stub(identity=True)
+    CheckpointDetections.from_detector(plain, "stub")
+    assert plain.model.roi_heads.score_thresh == 0.05
+
+
+def test_floor_gives_the_same_detections_on_real_frames(shared_data) -> None:
+    """The trained compact detector on living-room frames: with the floor, exactly the detections
+    scoring >= 0.5 of the detector without it (masks, boxes, probabilities, features)."""
+    import cv2
+
+    from lookaround_cli.detection.config import InferenceConfig
+    from lookaround_cli.detection.inference import Detector
+
+    weights = Path(__file__).resolve().parents[1] / "data_samples" / "detector" / "compact_source.pt"
+    files = sorted((shared_data / "open3d_livingroom" / "image").glob("*.jpg"))[:112:7]
+    if not weights.is_file() or len(files) < 16:
+        pytest.skip("needs data_samples/detector/compact_source.pt and the living-room images")
+    images = [cv2.cvtColor(cv2.imread(str(f)), cv2.COLOR_BGR2RGB) for f in files]
+    cfg = InferenceConfig(batch_size=1, threads=1, device="cpu", precision="fp32")
+    plain = Detector.from_weights(weights, config=cfg)
+    floored = Detector.from_weights(weights, config=cfg)
+    assert raise_score_floor(floored, 0.5)
+    kept = 0
+    for im in images:
+        a = plain([im])[0]
+        a = a.select(a.scores >= 0.5)
+        b = floored([im])[0]
+        kept += len(b)
+        assert len(a) == len(b)
+        for name in ("masks", "boxes", "class_probs", "scores", "labels", "features"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), name
+    assert kept > 0  # some detections to compare
