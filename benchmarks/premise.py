@@ -17,9 +17,10 @@ the others as they are in ``premise.json``):
    self-training, precision and recall against ground truth at IoU 0.5 (pooled counts);
 3. mAP@50 of the detector on 100 random robot viewpoints (``sim testset``) and on 100 photo-like
    views (``sim photos``) of each scene;
-4. the ``gt-noisy`` stand-in fitted to (1) (``--fit-noise``): its parameters are written to
-   ``benchmarks/results/premise_noise_fit.json`` and its own measurement on the same frames is
-   reported beside the detector's.
+4. the ``gt-noisy`` stand-in fitted to (1) (``--fit-noise``, for each view-dependent family run): its
+   parameters are written beside the detector (``data_samples/detector/<name>_noise.json``), its report
+   to ``benchmarks/results/premise_noise_fit[_<family>].json``, and its own measurement on the same
+   frames is reported beside the detector's.
 
 Protocol (written before the run): nothing is tuned here. The scene seeds are fixed
 (``--seeds``, default 100 101 102 for the acceptance table; ``--val-seeds`` 200 201 are the
@@ -56,6 +57,9 @@ FAMILIES: dict[str, dict[str, str]] = {
     # labels (file names prefixed with the detector) and evaluations are computed
     "viewdep-wide": {"style": "viewdep-target", "weights": "data_samples/detector/compact_viewdep_wide.pt",
                      "name": "compact_viewdep_wide", "data": "viewdep"},
+    # a third: the wide photos plus a long tail of other sides, lower cameras and half-hidden subjects
+    "viewdep-longtail": {"style": "viewdep-target", "weights": "data_samples/detector/compact_viewdep_longtail.pt",
+                         "name": "compact_viewdep_longtail", "data": "viewdep"},
 }
 STEPS = 300
 TEST_VIEWS = 100
@@ -165,8 +169,19 @@ def _pool(results: list[Any]) -> Any:
     return analyse_views(pooled, results[0].classes)
 
 
-def fit_and_compare(val_seeds: list[int], test_seeds: list[int], work: Path, log: Path) -> dict:
-    """Fit the gt-noisy stand-in on the validation scenes' explored frames; measure it beside the detector on the test scenes'."""
+def noise_model_path(fam: str) -> Path:
+    """Where the stand-in fitted to a family's detector lives: beside the detector, ``<name>_noise.json``."""
+    return ROOT / "data_samples" / "detector" / f"{FAMILIES[fam]['name']}_noise.json"
+
+
+def noise_fit_results(fam: str) -> Path:
+    """The fit's report: ``premise_noise_fit.json`` for ``viewdep`` (the first fit), else ``premise_noise_fit_<family>.json``."""
+    return RESULTS / ("premise_noise_fit.json" if fam == "viewdep" else f"premise_noise_fit_{fam}.json")
+
+
+def fit_and_compare(fam: str, val_seeds: list[int], test_seeds: list[int], work: Path, log: Path) -> dict:
+    """Fit the gt-noisy stand-in to family ``fam``'s detector on the validation scenes' explored frames; measure it
+    beside the detector on the test scenes'."""
     from lookaround_cli.detection.sources import GroundTruth, NoisyGroundTruthSource
     from lookaround_cli.evaluation.noise_fit import fit_factor_noise
     from lookaround_cli.evaluation.view_agreement import FACTOR_TITLES, _default_bins, measure_view_agreement
@@ -174,16 +189,16 @@ def fit_and_compare(val_seeds: list[int], test_seeds: list[int], work: Path, log
     from lookaround_cli.io.atomic import write_json_atomic
     from lookaround_cli.io.dataset import Dataset
 
-    f = FAMILIES["viewdep"]
-    val = [measure_view_agreement(explore_and_detect("viewdep", s, work, log), f["name"]) for s in val_seeds]
+    f = FAMILIES[fam]
+    val = [measure_view_agreement(explore_and_detect(fam, s, work, log), f["name"]) for s in val_seeds]
     bins = _default_bins()
     model, rep = fit_factor_noise(_pool(val).views, len(val[0].classes), bins,
                                   source=f"{f['name']} on viewdep-target explored frames, seeds {val_seeds}")
-    model_path = ROOT / "data_samples" / "detector" / "compact_viewdep_noise.json"
+    model_path = noise_model_path(fam)
     write_json_atomic(model_path, model.to_dict())
     measured = {"detector": [], "fitted gt-noisy": [], "old gt-noisy": []}
     for s in test_seeds:
-        ds = Dataset(work / "viewdep" / f"explore-{s}")
+        ds = Dataset(work / data_dir(fam) / f"explore-{s}")
         gt = GroundTruth.load(ds, val[0].classes, ds.annotation_path("ground_truth"))
         measured["detector"].append(measure_view_agreement(ds, f["name"]))
         measured["fitted gt-noisy"].append(measure_view_agreement(ds, NoisyGroundTruthSource(gt, ds, 0, {"model": str(model_path)})))
@@ -191,7 +206,7 @@ def fit_and_compare(val_seeds: list[int], test_seeds: list[int], work: Path, log
     pooled = {k: _pool(v).to_dict() for k, v in measured.items()}
     keys = ("view_detection_rate", "view_accuracy", "agreement_median", "modal_correct_share", "entropy_median")
     L = [f"Fitted on the explored frames of validation scenes {val_seeds} (detector `{f['name']}`), measured on those of the "
-         f"test scenes {test_seeds}; the model is `data_samples/detector/compact_viewdep_noise.json` "
+         f"test scenes {test_seeds}; the model is `{model_path.relative_to(ROOT)}` "
          f"(object_sigma {model.object_sigma}, confuser share {model.confuser_share}).", "",
          "| measured on the test scenes | " + " | ".join(keys) + " |", "|---|" + "---:|" * len(keys)]
     for k, d in pooled.items():
@@ -208,7 +223,7 @@ def fit_and_compare(val_seeds: list[int], test_seeds: list[int], work: Path, log
             L.append(f"| {bin_label(*key)} | {r['views']} | " + " | ".join(cells) + " |")
     out = {"model": model.to_dict(), "fit_report": rep, "val_seeds": val_seeds, "test_seeds": test_seeds,
            "measured": {k: {"summary": d["summary"], "factors": d["factors"]} for k, d in pooled.items()}, "markdown": "\n".join(L)}
-    write_json_atomic(RESULTS / "premise_noise_fit.json", out)
+    write_json_atomic(noise_fit_results(fam), out)
     return out
 
 
@@ -267,6 +282,8 @@ def markdown(doc: dict) -> str:
                      f"{_p(st['precision'])} / {_p(st['recall'])} |")
     if doc.get("noise_fit"):
         L += ["", "## The gt-noisy stand-in fitted to the measurement", "", doc["noise_fit"]["markdown"]]
+    for fam, fit in doc.get("noise_fits", {}).items():
+        L += ["", f"## The gt-noisy stand-in fitted to `{FAMILIES[fam]['name']}`", "", fit["markdown"]]
     L += ["", "Pictures: `premise_<family>.png` (agreement, accuracy and detection rate against each viewing factor); full "
           "measurements: `premise_<family>_agreement.md`.", ""]
     return "\n".join(L)
@@ -285,7 +302,8 @@ def main() -> None:
     ap.add_argument("--work", type=Path, default=WORK / "premise")
     ap.add_argument("--families", nargs="+", default=list(FAMILIES), choices=list(FAMILIES))
     ap.add_argument("--seeds", nargs="+", type=int, default=[100, 101, 102])
-    ap.add_argument("--fit-noise", action="store_true", help="fit the gt-noisy stand-in to the viewdep measurement")
+    ap.add_argument("--fit-noise", action="store_true",
+                    help="fit the gt-noisy stand-in to each view-dependent family's detector (data_samples/detector/<name>_noise.json)")
     ap.add_argument("--prepare-only", action="store_true", help="only scenes, explored frames and test sets (no detector needed)")
     ap.add_argument("--val-seeds", nargs="+", type=int, default=[200, 201],
                     help="validation scenes: the stand-in is fitted on their explored frames, compared on --seeds'")
@@ -299,8 +317,9 @@ def main() -> None:
     if prev.is_file():  # keep the families not rerun this time
         old = json.loads(prev.read_text())
         doc["families"] = {k: v for k, v in old.get("families", {}).items() if k not in args.families}
-        if old.get("noise_fit") and not args.fit_noise:
+        if old.get("noise_fit") and not (args.fit_noise and "viewdep" in args.families):
             doc["noise_fit"] = old["noise_fit"]
+        doc["noise_fits"] = {k: v for k, v in old.get("noise_fits", {}).items() if not (args.fit_noise and k in args.families)}
     if args.prepare_only:
         for fam in args.families:
             for seed in args.seeds:
@@ -317,8 +336,12 @@ def main() -> None:
         adoc = write_agreement(res, f"premise_{fam}", f"{FAMILIES[fam]['style']} explored frames, {FAMILIES[fam]['name']}")
         doc["families"][fam] = dict(summarise(fam, rows, adoc), agreement_per_scene={str(k): v for k, v in per_scene.items()},
                                     factors=adoc["factors"], command=doc["command"], machine=doc["machine"])
-        if fam == "viewdep" and args.fit_noise:
-            doc["noise_fit"] = fit_and_compare(args.val_seeds, args.seeds, args.work, log)
+        if args.fit_noise and FAMILIES[fam]["style"].startswith("viewdep"):
+            fit = fit_and_compare(fam, args.val_seeds, args.seeds, args.work, log)
+            if fam == "viewdep":
+                doc["noise_fit"] = fit
+            else:
+                doc.setdefault("noise_fits", {})[fam] = fit
     doc["wall_s"] = round(time.time() - t0, 1)
     RESULTS.mkdir(parents=True, exist_ok=True)
     (RESULTS / "premise.json").write_text(json.dumps(doc, indent=2, default=float) + "\n")

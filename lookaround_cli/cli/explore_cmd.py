@@ -76,7 +76,7 @@ def train_cmd(
     scenes: list[str] = typer.Option(..., "--scenes", help="Training scenes: folders or specs like source:1-8 (repeatable)."),
     steps: int = typer.Option(250_000, min=1, help="Environment steps (actions) to train for (the paper: 250k)."),
     out: Path = typer.Option(..., "--out", "-o", help="Run folder (e.g. policies/NAME): checkpoints, log, curve, policy.pt."),
-    reward: str = typer.Option("disagreement", help="Reward: disagreement (Look Around), coverage, seal or curiosity."),
+    reward: str = typer.Option("disagreement", help="Reward: disagreement (the paper's Look Around), view-change (entropy gained by instances re-observed from a new bearing), coverage, seal or curiosity."),
     detector: str = typer.Option("gt-noisy", help=_DET_HELP),
     envs: int = typer.Option(1, min=1, help="Environments collecting experience."),
     vec: str = typer.Option("dummy", help="dummy (one process) or subproc (one process per environment)."),
