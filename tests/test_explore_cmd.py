@@ -12,6 +12,7 @@ from lookaround_cli.cli.app import main
 from lookaround_cli.io.dataset import Dataset
 from lookaround_cli.policy.checkpoint import build_policy, export_policy
 from lookaround_cli.policy.config import ObservationConfig
+from lookaround_cli.errors import InputError
 from lookaround_cli.policy.scenes import parse_scenes
 
 torch.set_num_threads(1)
@@ -126,3 +127,12 @@ def test_goal_sources_start_each_episode_fresh_and_sampling_is_seeded(scene_dir,
     assert a == b and len(a) >= 2
     c = _episode_goals(scene, make_goal_source(str(untrained_policy), deterministic=False), 4)
     assert c != a
+
+
+def test_scene_specs_take_every_registered_style_including_hyphenated_ones():
+    refs = parse_scenes(["viewdep-target:3-4", "shifted:7@2"])
+    assert [(r.key, r.style, r.seed, r.rooms) for r in refs] == [
+        ("viewdep-target:3", "viewdep-target", 3, None), ("viewdep-target:4", "viewdep-target", 4, None),
+        ("shifted:7@2", "shifted", 7, 2)]
+    with pytest.raises(InputError, match="unknown|style"):
+        parse_scenes(["no-such-style:1"])

@@ -1,7 +1,7 @@
 """Scene arguments of ``explore``: scene folders or generator specs like ``source:1-8``.
 
 A spec is ``STYLE:SEED``, ``STYLE:FIRST-LAST`` (inclusive) or ``STYLE:A,B,C`` with a style of the
-apartment generator (``source``, ``target``, ``plain``); an optional ``@ROOMS`` suffix fixes the
+apartment generator (``source``, ``target``, ``plain``, ``viewdep-target``... any registered style); an optional ``@ROOMS`` suffix fixes the
 number of rooms (``plain:3@2``). Anything else must be a scene folder. Generated scenes are kept
 in memory per process (same seed and style = same scene), and in ``cache_dir`` when given.
 """
@@ -15,7 +15,7 @@ from typing import Any
 
 from lookaround_cli.errors import InputError
 
-_SPEC = re.compile(r"^(?P<style>[a-z]+):(?P<seeds>[0-9,\-]+)(?:@(?P<rooms>[0-9]+))?$")
+_SPEC = re.compile(r"^(?P<style>[a-z][a-z0-9-]*):(?P<seeds>[0-9,\-]+)(?:@(?P<rooms>[0-9]+))?$")
 _MEMO: dict[str, Any] = {}
 
 
