@@ -46,6 +46,7 @@ from benchmarks.common import ROOT
 from lookaround_cli.policy.config import DetectorConfig, ExplorerConfig, SensorConfig
 from lookaround_cli.policy.detectors import CheckpointDetections
 from lookaround_cli.policy.env import ExploreEnv
+from lookaround_cli.policy.explorer import DETECT_BATCH
 from lookaround_cli.policy.scenes import parse_scenes
 
 CHECKPOINT = ROOT / "data_samples" / "detector" / "compact_source.pt"
@@ -68,10 +69,11 @@ def _compact_detector(min_score: float = 0.0):
 
 
 def run_variant(scene: str, detector: str, cache: bool, episodes: int, seed: int, workload: str = "random",
-                floor: bool = False) -> dict:
+                floor: bool = False, batch: int = 1) -> dict:
     """One row: ``floor`` lets the checkpoint detector skip the detections the map drops
     (:func:`~lookaround_cli.policy.detectors.raise_score_floor`, the library's default since issue 24;
-    without it, the detector as before: masks of every detection scoring >= 0.05)."""
+    without it, the detector as before: masks of every detection scoring >= 0.05); ``batch``: views per
+    detector pass (``Explorer.detect_batch``; 1 = each view when seen, as at the session's start)."""
     cfg = ExplorerConfig(detector=DetectorConfig(spec="gt-noisy" if detector == "gt-noisy" else "checkpoint", cache=cache))
     sensor = SensorConfig(seed=seed, color=detector != "gt-noisy")
     env = ExploreEnv(parse_scenes([scene]), cfg, sensor, scene_cache_dir=str(ROOT / "benchmarks" / "_work" / "explore" / "scenes"))
@@ -90,6 +92,7 @@ def run_variant(scene: str, detector: str, cache: bool, episodes: int, seed: int
             rng = np.random.default_rng(seed)
         else:
             env.reset(seed=seed if e == 0 else None)
+        env.explorer.detect_batch = batch
         done = False
         while not done:
             obs, rew, term, trunc, info = env.step(rng.uniform(-1, 1, 2).astype(np.float32))
@@ -103,6 +106,7 @@ def run_variant(scene: str, detector: str, cache: bool, episodes: int, seed: int
     t = env.explorer.timing.to_dict()
     cs = env.cache_stats()
     return {"workload": workload, "detector": detector, "weights": weights, "cache": cache, "score_floor": floor,
+            "detect_batch": batch,
             "outcome_sha256": outcome.hexdigest()[:16], "episodes": episodes, "steps": frames, "goals": macro,
             "wall_s": round(wall, 2), "steps_per_s": round(frames / wall, 2), "goals_per_s": round(macro / wall, 3),
             "cpu_s": round(cpu, 2), "steps_per_cpu_s": round(frames / cpu, 2), "load_average_1min": round(os.getloadavg()[0], 1),
@@ -178,8 +182,8 @@ def main() -> None:
             if det == "compact" and args.skip_compact:
                 continue
             for cache in (False, True):
-                for floor in ((False, True) if det == "compact" else (False,)):
-                    r = run_variant(args.scene, det, cache, n, args.seed, workload, floor)
+                for floor, batch in (((False, 1), (True, 1), (True, DETECT_BATCH)) if det == "compact" else ((False, 1),)):
+                    r = run_variant(args.scene, det, cache, n, args.seed, workload, floor, batch)
                     print(json.dumps(r), flush=True)
                     rows.append(r)
     prev = ROOT / "benchmarks" / "results" / "explore.json"
@@ -202,14 +206,18 @@ def main() -> None:
     lines = ["# Look Around environment throughput", "", f"Scene `{args.scene}`, 128x96 frames, random goals, 300-step episodes, "
              "one thread, same seeds for every row. `python -m benchmarks.bench_explore`.", "",
              "Score floor: the compact detector skips the masks of detections the online map drops "
-             "(`raise_score_floor`, the library's default since issue 24); off = the detector as before.", "",
-             "| workload | detector | cache | score floor | episodes | steps/s | goals/s | detector runs / frames | cache hit rate | "
+             "(`raise_score_floor`, the library's default since issue 24); off = the detector as before. "
+             "Batch: views per detector pass within a macro-step (`Explorer.detect_batch`, default "
+             f"{DETECT_BATCH}); 1 = each view when it is seen. Floor off and batch 1 is the session's starting commit.", "",
+             "| workload | detector | cache | score floor | batch | episodes | steps/s | goals/s | detector runs / frames | cache hit rate | "
              "sensor s | detector s | maps s (incl. detector) | plan s | outcome |",
-             "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
+             "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
     for r in rows:
         ts = r["time_split_s"]
-        floor = "-" if r["detector"] == "gt-noisy" else "on" if r.get("score_floor") else "off"
-        lines.append(f"| {r['workload']} | {r['detector']} ({r['weights']}) | {'on' if r['cache'] else 'off'} | {floor} | {r['episodes']} | "
+        compact = r["detector"] != "gt-noisy"
+        floor = "on" if r.get("score_floor") else "off"
+        lines.append(f"| {r['workload']} | {r['detector']} ({r['weights']}) | {'on' if r['cache'] else 'off'} | {floor if compact else '-'} | "
+                     f"{r.get('detect_batch', 1) if compact else '-'} | {r['episodes']} | "
                      f"{r['steps_per_s']:.1f} | {r['goals_per_s']:.2f} | {r['detector_runs']} / {r['steps'] + r['episodes']} | "
                      f"{r['cache_hit_rate']:.2f} | {ts['sensor_s']:.1f} | {ts['detect_s']:.1f} | {ts['maps_s']:.1f} | {ts['plan_s']:.1f} | "
                      f"`{r.get('outcome_sha256', '')}` |")
@@ -217,19 +225,24 @@ def main() -> None:
     if loads:
         lines += ["", f"1-min load average at the end of each row: {min(loads):.1f}-{max(loads):.1f} (2 shared cores: "
                   "wall-clock rates follow the load; steps per CPU-second are in explore.json and in the ratios below)."]
-    pairs = [(a, b) for a in rows for b in rows if a["detector"] == b["detector"] == "compact" and not a.get("score_floor")
-             and b.get("score_floor") and (a["workload"], a["cache"]) == (b["workload"], b["cache"])]
+    compact_rows = [r for r in rows if r["detector"] == "compact"]
+    pairs = [(a, b) for a in compact_rows for b in compact_rows if not a.get("score_floor") and a.get("detect_batch", 1) == 1
+             and b is not a and (a["workload"], a["cache"]) == (b["workload"], b["cache"])]
     if pairs:
-        lines += ["", "Compact detector, score floor on over off (same run, same seeds; target >= 2x the off row, issue 24):", "",
-                  "| workload | cache | steps/s ratio | steps per CPU-s: off, on | ratio per CPU-s | detector s ratio | same outcome |",
-                  "|---|---|---:|---:|---:|---:|---|"]
-        lines += [f"| {a['workload']} | {'on' if a['cache'] else 'off'} | {b['steps_per_s'] / a['steps_per_s']:.2f} | "
-                  f"{a['steps_per_cpu_s']:.1f}, {b['steps_per_cpu_s']:.1f} | {b['steps_per_cpu_s'] / a['steps_per_cpu_s']:.2f} | "
+        lines += ["", "Compact detector against the starting commit's setting (floor off, batch 1; same run, same seeds; "
+                  "target >= 2x steps per CPU-second, issue 24):", "",
+                  "| workload | cache | score floor | batch | steps/s ratio | steps per CPU-s: start, this | ratio per CPU-s | "
+                  "CPU ms per step: start, this | detector s ratio | same outcome |",
+                  "|---|---|---|---:|---:|---:|---:|---:|---:|---|"]
+        lines += [f"| {a['workload']} | {'on' if a['cache'] else 'off'} | {'on' if b.get('score_floor') else 'off'} | "
+                  f"{b.get('detect_batch', 1)} | {b['steps_per_s'] / a['steps_per_s']:.2f} | "
+                  f"{a['steps_per_cpu_s']:.1f}, {b['steps_per_cpu_s']:.1f} | **{b['steps_per_cpu_s'] / a['steps_per_cpu_s']:.2f}** | "
+                  f"{1000 / a['steps_per_cpu_s']:.1f}, {1000 / b['steps_per_cpu_s']:.1f} | "
                   f"{a['time_split_s']['detect_s'] / max(b['time_split_s']['detect_s'], 1e-9):.2f} | "
                   f"{'yes' if a.get('outcome_sha256') == b.get('outcome_sha256') else 'NO'} |" for a, b in pairs]
-        lines += ["", "How far from the target and what limits it: with the floor a step costs about 36 CPU ms, 22 of them "
-                  "in the detector; 2x the floor-off rate needs about 25 ms, so a detector twice as fast again (batching "
-                  "a macro-step's views, a smaller input: `docs/benchmarks.md`, \"Exploration with the real detector\")."]
+        lines += ["", "How far from the target: 2x means half the starting commit's CPU ms per step (the column above); "
+                  "what remains of a step besides the detector (rendering, mapping, planning) and the options left are in "
+                  "`docs/benchmarks.md`, \"Exploration with the real detector\"."]
     if policy_rows:
         lines += ["", "## Training and evaluation (stand-in detector, cache on, 128x96)", "",
                   "| mode | policy | episodes | steps | steps/s |", "|---|---|---:|---:|---:|"]

@@ -207,7 +207,9 @@ def main() -> None:
     rng = np.random.default_rng(0)
     pool = [synth_frame(i, rng) for i in range(30)]  # the frames generate() wrote, in its order
     cores = os.cpu_count() or 1
-    # Warm the page cache once so neither measurement pays the first disk read.
+    # Write the generated bag out first (ingest would otherwise wait on its writeback), then warm the
+    # page cache once so neither measurement pays the first disk read.
+    os.sync()
     bare_read(bag)
     base_s, frames = bare_read(bag)
     print(f"rosbags read+deserialise: {base_s:.1f} s = {frames / base_s:.1f} frames/s")
@@ -268,6 +270,11 @@ def render_md(r: dict, args: argparse.Namespace) -> str:
     for name, x in r["ingest"].items():
         md.append(f"| {name} | {x['frames_per_s']} | {x['codec_limit_frames_per_s']} | {x['ratio_to_codec_limit']} | "
                   f"{x['cpu_ms_per_frame']} | {x['codec_cpu_ms_per_frame']} | {x['cpu_ratio_to_codec']} | {x['peak_rss_mb']} |")
+    md += ["", "TF interpolation is plain float arithmetic since issue 24's last round (`geometry/tf_tree.py`, "
+           "`slerp_quat`, instead of scipy's `Slerp`): every pose of a 300-frame ingest of this bag agrees with the "
+           "starting commit's to 4.4e-16 (155 of 300 bit for bit; the TF test checks 1e-12 against scipy), all images "
+           "are byte-identical. What is left outside the codec, and the A/B against the starting commit: "
+           "`docs/benchmarks.md`, \"Ingest\"."]
     for set_name, rows in r["depth_codecs"].items():
         md += ["", f"## Depth codecs on {set_name} (one thread, per 640x480 frame)", "",
                "| setting | encode ms | encode speed-up vs default | decode ms | KB | size vs default | lossless |",

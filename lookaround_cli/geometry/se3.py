@@ -6,6 +6,8 @@ Conventions: ``T_a_b`` maps points expressed in frame ``b`` into frame ``a``
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 
 
@@ -25,7 +27,7 @@ def make_transform(rotation: np.ndarray, translation: np.ndarray) -> np.ndarray:
     return T
 
 
-def from_quat_trans(quat_xyzw: np.ndarray, translation: np.ndarray) -> np.ndarray:
+def from_quat_trans(quat_xyzw: np.ndarray | Sequence[float], translation: np.ndarray) -> np.ndarray:
     """Transform from a quaternion ``(x, y, z, w)`` (need not be unit) and a translation (m).
 
     Raises:

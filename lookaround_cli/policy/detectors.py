@@ -97,6 +97,10 @@ class ViewCache:
     def __len__(self) -> int:
         return len(self._store)
 
+    def __contains__(self, key: object) -> bool:
+        """Whether ``key`` is stored (not counted as a lookup, not moved in the LRU order)."""
+        return key in self._store
+
     def get(self, key: tuple) -> VoxelObservation | None:
         obs = self._store.get(key)
         if obs is None:
@@ -210,6 +214,17 @@ class CheckpointDetections:
         if frame.rgb is None:
             raise InputError("a checkpoint detector needs colour images; the backend renders depth only")
         return self.detector([frame.rgb])[0]
+
+    def detect_many(self, frames: list[SensorFrame]) -> list[FrameDetections]:
+        """:meth:`detect` of several frames in one forward pass (the explorer batches a macro-step's views).
+
+        On the compact detector the detections are array for array those of one frame at a time
+        (``tests/test_policy_detectors.py``) at about 2/3 of the CPU time per frame.
+        """
+        images = [f.rgb for f in frames if f.rgb is not None]
+        if len(images) < len(frames):
+            raise InputError("a checkpoint detector needs colour images; the backend renders depth only")
+        return self.detector(images) if images else []
 
 
 def raise_score_floor(detector, min_score: float) -> bool:

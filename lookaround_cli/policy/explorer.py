@@ -32,6 +32,10 @@ from lookaround_cli.policy.state import ExplorationMap
 
 FrameHook = Callable[[SensorFrame], None]
 
+# Views per detector pass (Explorer.detect_batch): the compact detector takes about 16 CPU ms per
+# 128x96 view in batches of 4-8 against 24 one at a time, with the same detections.
+DETECT_BATCH = 8
+
 
 def snapshot_grid(grid: OccupancyGrid) -> OccupancyGrid:
     """An independent copy of an occupancy grid (same version number)."""
@@ -107,10 +111,15 @@ class Explorer:
         on_frame: called with every frame (first one included), e.g. to write a log.
         trace: record a per-step trace with the disagreement total (costs one instance
             extraction per step).
+        detect_batch: views per detector pass within a macro-step (1: each view when it is seen).
+            Only detectors with a ``detect_many`` (checkpoints) are batched, and only without a
+            trace or a frame hook: the planner reads the occupancy grid alone, so a macro-step's
+            detections can join the voxel map at its end, in frame order, with the same result.
     """
 
     def __init__(self, backend: ExplorationBackend, detector: OnlineDetector | None, config: ExplorerConfig, num_classes: int,
-                 cache: ViewCache | None = None, on_frame: FrameHook | None = None, trace: bool = False) -> None:
+                 cache: ViewCache | None = None, on_frame: FrameHook | None = None, trace: bool = False,
+                 detect_batch: int = DETECT_BATCH) -> None:
         self.backend = backend
         self.detector = detector
         self.config = config
@@ -118,6 +127,9 @@ class Explorer:
         self.cache = cache
         self.on_frame = on_frame
         self.trace_enabled = trace
+        self.detect_batch = max(1, int(detect_batch))
+        self._deferred: list[SensorFrame] = []  # frames of this macro-step whose detections wait for a batch
+        self._defer = False
         self.planner = Planner(PlannerConfig(agent_radius_m=backend.agent_radius_m, turn_deg=backend.turn_deg,
                                              inflation_margin_m=config.inflation_margin_m))
         self.timing = Timing()
@@ -161,34 +173,79 @@ class Explorer:
         return frame
 
     # ------------------------------------------------------------------------ frames
-    def _voxel_obs(self, frame: SensorFrame) -> VoxelObservation | None:
+    def _view_key(self, frame: SensorFrame) -> tuple:
+        cfg = self.config.detector
+        return view_key(self.backend.scene_key, frame.T_world_cam, cfg.cache_xy_m, cfg.cache_yaw_deg)
+
+    @property
+    def _use_cache(self) -> bool:
+        return self.cache is not None and bool(self.backend.scene_key)
+
+    def _voxel_obs(self, frame: SensorFrame, dets: FrameDetections | None = None) -> VoxelObservation | None:
+        """The frame's voxelised detections: from the cache, ``dets`` (detected in a batch) or the detector."""
         if self.detector is None:
             return None
-        cfg = self.config.detector
-        key = view_key(self.backend.scene_key, frame.T_world_cam, cfg.cache_xy_m, cfg.cache_yaw_deg)
-        use_cache = self.cache is not None and bool(self.backend.scene_key)
-        if use_cache:
+        key = self._view_key(frame)
+        if self._use_cache:
             hit = self.cache.get(key)  # type: ignore[union-attr]
             if hit is not None:
                 return hit
         t = time.perf_counter()
-        dets: FrameDetections = self.detector.detect(frame, view_id_of(key))
+        if dets is None:
+            dets = self.detector.detect(frame, view_id_of(key))
+            self.timing.detector_runs += 1
         if self.config.map_score_threshold > 0 and len(dets):  # the labeller's threshold (ExplorerConfig)
             dets = dets.select(dets.scores >= self.config.map_score_threshold)
         self.timing.detect += time.perf_counter() - t
-        self.timing.detector_runs += 1
         obs = observe_frame(frame.depth, self.backend.intrinsics, frame.T_world_cam, dets, self.config.map)
-        if use_cache:
+        if self._use_cache:
             self.cache.put(key, obs)  # type: ignore[union-attr]
         return obs
+
+    def _flush_deferred(self) -> None:
+        """Detect the deferred frames in one pass and add their detections to the voxel map, in frame order.
+
+        The cache is consulted as if each frame had been detected when it was seen: a view already
+        cached, or seen earlier in the batch, is not detected again.
+        """
+        frames, self._deferred = self._deferred, []
+        if not frames:
+            return
+        assert self.map is not None and self.detector is not None
+        t = time.perf_counter()
+        run: list[int] = []
+        keys: set[tuple] = set()
+        for i, f in enumerate(frames):
+            key = self._view_key(f)
+            if not (self._use_cache and (key in self.cache or key in keys)):  # type: ignore[operator]
+                run.append(i)
+                keys.add(key)
+        batch = {}
+        if run:
+            dets = self.detector.detect_many([frames[i] for i in run])  # type: ignore[attr-defined]
+            batch = dict(zip(run, dets))
+            self.timing.detector_runs += len(run)
+        self.timing.detect += time.perf_counter() - t
+        for i, f in enumerate(frames):
+            vo = self._voxel_obs(f, batch.get(i))  # a cached view evicted meanwhile is detected alone
+            if vo is not None:
+                self.map.add_voxel_observation(vo)
+        self.timing.maps += time.perf_counter() - t
 
     def _ingest(self, frame: SensorFrame) -> None:
         assert self.map is not None
         t = time.perf_counter()
-        vo = self._voxel_obs(frame)
         s = frame.state
-        self.map.add_frame(frame.depth, self.backend.intrinsics, frame.T_world_cam, (s.x, s.y, s.yaw), vo)
-        self.timing.maps += time.perf_counter() - t
+        if self._defer:
+            self._deferred.append(frame)
+            self.map.add_frame(frame.depth, self.backend.intrinsics, frame.T_world_cam, (s.x, s.y, s.yaw), None)
+            self.timing.maps += time.perf_counter() - t
+            if len(self._deferred) >= self.detect_batch:
+                self._flush_deferred()
+        else:
+            vo = self._voxel_obs(frame)
+            self.map.add_frame(frame.depth, self.backend.intrinsics, frame.T_world_cam, (s.x, s.y, s.yaw), vo)
+            self.timing.maps += time.perf_counter() - t
         self.timing.frames += 1
         self.frame = frame
         if self.trace_enabled:
@@ -275,7 +332,20 @@ class Explorer:
         g = None if goal is None else np.asarray(goal, np.float64).reshape(2)
         self.set_goal(g)
         start = self.state
-        target = g
+        self._defer = (self.detect_batch > 1 and hasattr(self.detector, "detect_many") and not self.trace_enabled
+                       and self.on_frame is None)
+        try:
+            status, taken, bumps, target = self._drive_steps(budget, g)
+            self._flush_deferred()
+        finally:
+            self._defer = False
+            self._deferred = []
+        ms = MacroStep(g, start, taken, status, bumps, target)
+        self.log.macro.append(ms)
+        return ms
+
+    def _drive_steps(self, budget: int, target: np.ndarray | None) -> tuple[str, int, int, np.ndarray | None]:
+        """The action loop of :meth:`drive`: (status, actions taken, collisions, final target)."""
         status, taken, bumps = "budget", 0, 0
         for k in range(budget):
             action, st = self.next_action(target)
@@ -296,9 +366,7 @@ class Explorer:
             if st != "moving":
                 status = st
                 break
-        ms = MacroStep(g, start, taken, status, bumps, target)
-        self.log.macro.append(ms)
-        return ms
+        return status, taken, bumps, target
 
     def act(self, action: Action) -> SensorFrame:
         """Apply one action: the backend moves, a blocked motion marks the cells ahead, the new frame is mapped.

@@ -71,6 +71,17 @@ class ExplorationMap:
         self._version += 1
         self._cache.clear()
 
+    def add_voxel_observation(self, voxel_obs: VoxelObservation) -> None:
+        """Add the detections of a frame already given to :meth:`add_frame` (with ``voxel_obs=None``).
+
+        The voxel map is independent of the occupancy grid, so a frame's detections may come after
+        later frames' depth (:class:`~lookaround_cli.policy.explorer.Explorer` batches them);
+        added in frame order, the map is the same.
+        """
+        self.voxels.add_observation(voxel_obs)
+        self._version += 1
+        self._cache.clear()
+
     def mark_collision(self, xy: np.ndarray, yaw: float) -> None:
         """Block the cells ahead of a robot that bumped into something its depth did not show."""
         self.grid.mark_collision(np.asarray(xy, float), yaw, self.agent_radius_m)
