@@ -181,3 +181,15 @@ def test_cli_needs_a_name_and_no_weights(bundled, capsys) -> None:
     assert main(["detect", str(ds_root)]) == 2
     with pytest.raises(InputError, match="rest"):
         ImportConfig(rest="spread").validate()
+
+
+def test_category_and_image_tables_of_a_coco_file() -> None:
+    from lookaround_cli.detection.import_results import _categories, _images
+
+    doc = {"categories": [{"id": "2", "name": "tv"}], "images": [{"id": 7, "file_name": "a/b.jpg"}]}
+    assert _categories(doc, "f.json") == {2: "tv"} and _images(doc, "f.json") == {7: "a/b.jpg"}
+    assert _categories([], "f.json") is None and _images({"categories": []}, "f.json") is None
+    with pytest.raises(InputError, match=r"^f.json: categories need 'id' and 'name'$"):
+        _categories({"categories": [{"id": 1}]}, "f.json")
+    with pytest.raises(InputError, match=r"^f.json: images need 'id' and 'file_name'$"):
+        _images({"images": [{"file_name": "x.jpg"}]}, "f.json")

@@ -176,22 +176,22 @@ class _FrameIndex:
         return hits[0] if len(hits) == 1 and hits[0] is not None else None
 
 
-def _categories(doc: Any, where: str) -> dict[int, str] | None:
-    if not isinstance(doc, dict) or "categories" not in doc:
+def _id_map(doc: Any, where: str, section: str, key: str) -> dict[int, str] | None:
+    """``{id: str(entry[key])}`` over a COCO document's ``section``; None when it has none."""
+    if not isinstance(doc, dict) or section not in doc:
         return None
     try:
-        return {int(c["id"]): str(c["name"]) for c in doc["categories"]}
+        return {int(e["id"]): str(e[key]) for e in doc[section]}
     except (KeyError, TypeError, ValueError):
-        raise InputError(f"{where}: categories need 'id' and 'name'") from None
+        raise InputError(f"{where}: {section} need 'id' and '{key}'") from None
+
+
+def _categories(doc: Any, where: str) -> dict[int, str] | None:
+    return _id_map(doc, where, "categories", "name")
 
 
 def _images(doc: Any, where: str) -> dict[int, str] | None:
-    if not isinstance(doc, dict) or "images" not in doc:
-        return None
-    try:
-        return {int(im["id"]): str(im["file_name"]) for im in doc["images"]}
-    except (KeyError, TypeError, ValueError):
-        raise InputError(f"{where}: images need 'id' and 'file_name'") from None
+    return _id_map(doc, where, "images", "file_name")
 
 
 def _task_lookup(classes: tuple[str, ...]) -> dict[str, int]:

@@ -13,7 +13,6 @@ the Disagreement Reconciliation losses use:
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -191,10 +190,7 @@ class LabelledFrames(torch.utils.data.Dataset):
             lp = src.labels_path()
             if not lp.is_file():
                 raise InputError(f"{lp}: labels not found (pass DATASET:LABELS.json)")
-            try:
-                coco = json.loads(lp.read_text())
-            except json.JSONDecodeError as e:
-                raise InputError(f"{lp}: invalid JSON ({e})") from None
+            coco = coco_io.read_json(lp, "labels file")
             cat_to_task, cmap = _category_map(coco, self.class_names, str(lp))
             cat_names = {int(c["id"]): c["name"] for c in coco["categories"]}
             by_image: dict[int, list[dict]] = {}

@@ -37,6 +37,7 @@ from lookaround_cli import __version__
 from lookaround_cli.errors import InputError
 from lookaround_cli.geometry.camera import Intrinsics
 from lookaround_cli.io.atomic import write_json_atomic
+from lookaround_cli.io.coco import read_json
 
 FORMAT_NAME = "lookaround-dataset"
 FORMAT_VERSION = 1
@@ -198,10 +199,7 @@ class Dataset:
         if not meta_path.is_file():
             hint = " (an interrupted write? rerun ingest)" if (self.root / "frames.jsonl").exists() else ""
             raise InputError(f"{self.root}: not a lookaround dataset, dataset.json missing{hint}")
-        try:
-            self.meta: dict[str, Any] = json.loads(meta_path.read_text())
-        except json.JSONDecodeError as e:
-            raise InputError(f"{meta_path}: invalid JSON ({e})") from None
+        self.meta: dict[str, Any] = read_json(meta_path, "dataset file")
         if self.meta.get("format") != FORMAT_NAME:
             raise InputError(f"{meta_path}: format is {self.meta.get('format')!r}, expected {FORMAT_NAME!r}")
         if int(self.meta.get("version", 0)) > FORMAT_VERSION:

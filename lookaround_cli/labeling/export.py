@@ -2,16 +2,16 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
 from pathlib import Path
 
 from lookaround_cli.errors import InputError
 from lookaround_cli.io import coco as coco_io
 from lookaround_cli.labeling.export_coco import export_coco
-from lookaround_cli.labeling.export_yolo import ExportReport, export_yolo
+from lookaround_cli.labeling.export_split import Exporter, ExportReport
+from lookaround_cli.labeling.export_yolo import export_yolo
 
-#: format name -> writer(dataset_root, labels, out, val_fraction, overwrite)
-EXPORTERS: dict[str, Callable[..., ExportReport]] = {"yolo": export_yolo, "coco": export_coco}
+#: format name -> its writer
+EXPORTERS: dict[str, Exporter] = {"yolo": export_yolo, "coco": export_coco}
 
 
 def default_export_dir(labels_path: Path, fmt: str) -> Path:

@@ -17,7 +17,6 @@ equivalent and are left out; frames without labels get an empty file (background
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
@@ -26,35 +25,7 @@ import numpy as np
 from lookaround_cli.errors import InputError
 from lookaround_cli.io import coco as coco_io
 from lookaround_cli.io.atomic import write_bytes_atomic
-from lookaround_cli.labeling.export_split import (
-    SPLITS,
-    commit_dir,
-    export_names,
-    place_image,
-    split_images,
-    staging_dir,
-)
-
-
-@dataclass
-class ExportReport:
-    """What an export wrote.
-
-    Attributes:
-        out: the export folder.
-        images: images per split.
-        objects: labels written per split.
-        ignored: ignore regions left out (YOLO) or kept as crowd annotations (COCO).
-        empty_masks: labels without a usable mask, left out.
-        files: main files written (dataset YAML, annotation JSONs).
-    """
-
-    out: Path
-    images: dict[str, int] = field(default_factory=dict)
-    objects: dict[str, int] = field(default_factory=dict)
-    ignored: int = 0
-    empty_masks: int = 0
-    files: list[Path] = field(default_factory=list)
+from lookaround_cli.labeling.export_split import SPLITS, ExportReport, split_frames, staged_export
 
 
 def mask_polygon(mask: np.ndarray, min_points: int = 3) -> np.ndarray | None:
@@ -110,34 +81,22 @@ def export_yolo(dataset_root: Path | str, labels: dict, out: Path | str, val_fra
                 overwrite: bool = False) -> ExportReport:
     """Write a label file as an Ultralytics YOLO-seg dataset.
 
-    Args:
-        dataset_root: the dataset the labels are for (``images[].file_name`` is relative to it).
-        labels: the COCO label document (``lookaround label``'s output).
-        out: the export folder.
-        val_fraction: share of each episode's last frames that go to ``val``.
-        overwrite: replace an existing export.
-
-    Raises:
-        InputError: an image file is missing; OutputExistsError: ``out`` exists.
+    An :class:`~lookaround_cli.labeling.export_split.Exporter`: its arguments and errors.
     """
     root, out = Path(dataset_root), Path(out)
     names = [str(c["name"]) for c in sorted(labels["categories"], key=lambda c: int(c["id"]))]
     rank = {int(c["id"]): k + 1 for k, c in enumerate(sorted(labels["categories"], key=lambda c: int(c["id"])))}
-    tmp = staging_dir(out, overwrite, root, "yolo")
     rep = ExportReport(out)
-    try:
-        by_image = coco_io.index_by_image(labels)
-        split = split_images(labels["images"], val_fraction)
-        flat = export_names(labels["images"])
+    with staged_export(out, overwrite, root, "yolo") as tmp:
+        frames = split_frames(labels, val_fraction)
         for part in SPLITS:
-            rep.images[part] = len(split[part])
+            rep.images[part] = len(frames[part])
             rep.objects[part] = 0
-            for im in split[part]:
-                w, h = int(im["width"]), int(im["height"])
-                name = flat[int(im["id"])]
-                place_image(root / str(im["file_name"]), tmp / "images" / part / name)
+            for fr in frames[part]:
+                w, h = int(fr.image["width"]), int(fr.image["height"])
+                fr.place(root, tmp / "images" / part)
                 lines = []
-                for a in by_image.get(int(im["id"]), []):
+                for a in fr.annotations:
                     if a.get("iscrowd"):
                         rep.ignored += 1
                         continue
@@ -153,16 +112,10 @@ def export_yolo(dataset_root: Path | str, labels: dict, out: Path | str, val_fra
                         raise InputError(f"annotation {a.get('id')}: category_id {a['category_id']} is not in the categories")
                     lines.append(polygon_line(rank[int(a["category_id"])], poly, w, h))
                 rep.objects[part] += len(lines)
-                write_bytes_atomic(tmp / "labels" / part / (Path(name).stem + ".txt"),
+                write_bytes_atomic(tmp / "labels" / part / (Path(fr.name).stem + ".txt"),
                                    ("\n".join(lines) + ("\n" if lines else "")).encode())
         (tmp / "images" / "val").mkdir(parents=True, exist_ok=True)
         (tmp / "labels" / "val").mkdir(parents=True, exist_ok=True)
         write_bytes_atomic(tmp / "data.yaml", _yaml(out, names, rep.images["val"] > 0).encode())
-        commit_dir(tmp, out)
-    except BaseException:
-        import shutil
-
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
     rep.files = [out / "data.yaml"]
     return rep

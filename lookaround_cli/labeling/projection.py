@@ -446,14 +446,7 @@ def render_zbuffer(rs: RenderSet, intr: Intrinsics, T_world_cam: np.ndarray, spl
 
 def render_keys(rs: RenderSet, intr: Intrinsics, T_world_cam: np.ndarray, splat_scale: float = 1.0,
                 near: float = 0.05) -> tuple[np.ndarray, tuple[int, int, int, int] | None]:
-    """Z-buffer keys of the instance voxels rendered as square splats.
-
-    Args:
-        rs: the prepared instances.
-        intr: the frame's intrinsics.
-        T_world_cam: (4, 4) camera-to-world transform.
-        splat_scale: splat side in units of the voxel's projected size.
-        near: voxels nearer than this (m) are skipped.
+    """Z-buffer keys of the instance voxels rendered as square splats (arguments as :func:`render_zbuffer`).
 
     Returns:
         keys: (H, W) float64 ``round(z / Z_QUANTUM) * 2**ID_BITS + instance`` of the nearest
@@ -484,14 +477,7 @@ def decode_keys(keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 def render_instances(rs: RenderSet, intr: Intrinsics, T_world_cam: np.ndarray, splat_scale: float = 1.0,
                      near: float = 0.05) -> tuple[np.ndarray, np.ndarray]:
-    """Z-buffered render of the instance voxels as square splats.
-
-    Args:
-        rs: the prepared instances.
-        intr: the frame's intrinsics.
-        T_world_cam: (4, 4) camera-to-world transform.
-        splat_scale: splat side in units of the voxel's projected size.
-        near: voxels nearer than this (m) are skipped.
+    """Z-buffered render of the instance voxels as square splats (arguments as :func:`render_zbuffer`).
 
     Returns:
         instance: (H, W) int32 nearest instance at each pixel, -1 where none.

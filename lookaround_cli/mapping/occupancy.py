@@ -24,6 +24,7 @@ import numpy as np
 from scipy import ndimage
 
 from lookaround_cli.geometry.camera import Intrinsics
+from lookaround_cli.geometry.grid2d import GridCells
 
 
 @dataclass
@@ -54,7 +55,7 @@ class OccupancyConfig:
     grow_margin_m: float = 4.0
 
 
-class OccupancyGrid:
+class OccupancyGrid(GridCells):
     """An incrementally built top-down map.
 
     Args:
@@ -93,18 +94,6 @@ class OccupancyGrid:
     @property
     def shape(self) -> tuple[int, int]:
         return self.explored.shape
-
-    def world_to_cell(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Cell indices ``(iy, ix)`` (int64, possibly outside the grid) of (N, 2) world points."""
-        xy = np.atleast_2d(np.asarray(xy, np.float64))
-        ix = np.floor((xy[:, 0] - self.origin[0]) / self.cell_m).astype(np.int64)
-        iy = np.floor((xy[:, 1] - self.origin[1]) / self.cell_m).astype(np.int64)
-        return iy, ix
-
-    def cell_to_world(self, iy: np.ndarray, ix: np.ndarray) -> np.ndarray:
-        """(N, 2) world x, y of cell centres."""
-        return np.stack([self.origin[0] + (np.asarray(ix) + 0.5) * self.cell_m,
-                         self.origin[1] + (np.asarray(iy) + 0.5) * self.cell_m], axis=-1)
 
     def in_bounds(self, iy: np.ndarray, ix: np.ndarray) -> np.ndarray:
         h, w = self.shape

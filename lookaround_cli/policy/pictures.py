@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import io
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
 
-from lookaround_cli.io.atomic import write_bytes_atomic
 from lookaround_cli.policy.state import ExplorationMap
+from lookaround_cli.viz.figure_png import save_figure_png
 
 
 def observation_picture(obs: np.ndarray, scale: int = 3) -> np.ndarray:
@@ -29,16 +28,6 @@ def observation_picture(obs: np.ndarray, scale: int = 3) -> np.ndarray:
     img[agent > 0.9] = (0.0, 0.0, 0.8)
     out = np.clip(img * 255 + 0.5, 0, 255).astype(np.uint8)
     return np.repeat(np.repeat(out, scale, axis=0), scale, axis=1)
-
-
-def _save(fig, path: Path | str) -> Path:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    FigureCanvasAgg(fig)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    write_bytes_atomic(path, buf.getvalue())
-    return Path(path)
 
 
 def _explored_extent(m: ExplorationMap, pad_m: float = 0.5) -> tuple[float, float, float, float]:
@@ -108,7 +97,7 @@ def save_episode_picture(m: ExplorationMap, goals: Sequence[tuple[np.ndarray | N
     ax1.legend(loc="upper right", fontsize=7)
     fig.colorbar(im2, ax=ax2, label="sum of instance entropies per cell (nats)", shrink=0.8)
     fig.suptitle(title, fontsize=10)
-    return _save(fig, path)
+    return save_figure_png(fig, path)
 
 
 def save_trace_picture(trace: Sequence[dict], decisions: Sequence[int], path: Path | str, title: str) -> Path:
@@ -134,7 +123,7 @@ def save_trace_picture(trace: Sequence[dict], decisions: Sequence[int], path: Pa
     ax2.plot(steps, [r["explored_m2"] for r in trace], color="#1f77b4", label="explored (m^2)")
     ax2.set_ylabel("explored area (m^2)", color="#1f77b4")
     ax.set_title(title + " (grey lines: goal decisions)", fontsize=9)
-    return _save(fig, path)
+    return save_figure_png(fig, path)
 
 
 def _smooth(y: np.ndarray, k: int) -> np.ndarray:
@@ -173,4 +162,4 @@ def save_reward_curve(rows: Sequence[dict], path: Path | str, title: str, window
     ax.set_ylabel("episode return (reward units)", color="#d62728")
     ax.legend(loc="upper left", fontsize=8)
     ax.set_title(title, fontsize=9)
-    return _save(fig, path)
+    return save_figure_png(fig, path)

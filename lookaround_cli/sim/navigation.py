@@ -17,10 +17,11 @@ import numpy as np
 from scipy import ndimage
 
 from lookaround_cli.errors import InputError
+from lookaround_cli.geometry.grid2d import GridCells
 
 
 @dataclass
-class NavGrid:
+class NavGrid(GridCells):
     """Traversable floor cells.
 
     Attributes:
@@ -44,18 +45,6 @@ class NavGrid:
     @property
     def shape(self) -> tuple[int, int]:
         return self.traversable.shape
-
-    def world_to_cell(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Cell indices (iy, ix) of (N, 2) world points (may lie outside the grid)."""
-        xy = np.atleast_2d(np.asarray(xy, float))
-        ix = np.floor((xy[:, 0] - self.origin[0]) / self.cell_m).astype(np.int64)
-        iy = np.floor((xy[:, 1] - self.origin[1]) / self.cell_m).astype(np.int64)
-        return iy, ix
-
-    def cell_to_world(self, iy: np.ndarray, ix: np.ndarray) -> np.ndarray:
-        """(N, 2) world x, y of cell centres."""
-        return np.stack([self.origin[0] + (np.asarray(ix) + 0.5) * self.cell_m,
-                         self.origin[1] + (np.asarray(iy) + 0.5) * self.cell_m], axis=-1)
 
     def clearance(self) -> np.ndarray:
         """(H, W) float32 distance (m) from each cell centre to the nearest non-traversable cell centre."""

@@ -15,7 +15,6 @@ Instance ids are >= 1 and unique in the scene; ``class_id`` is the index in ``cl
 
 from __future__ import annotations
 
-import json
 import os
 import shutil
 from dataclasses import dataclass, field
@@ -28,6 +27,7 @@ from lookaround_cli import __version__
 from lookaround_cli.classes import DEFAULT_TASK_CLASSES
 from lookaround_cli.errors import InputError
 from lookaround_cli.io.atomic import write_json_atomic
+from lookaround_cli.io.coco import read_json
 from lookaround_cli.sim.materials import Material
 from lookaround_cli.sim.navigation import NavGrid
 from lookaround_cli.sim.noise import ColorNoiseConfig, DepthNoiseConfig
@@ -275,10 +275,7 @@ class Scene:
         meta_path = root / "scene.json"
         if not meta_path.is_file():
             raise InputError(f"{root}: not a lookaround scene (scene.json missing); create one with `lookaround sim scene` or `lookaround sim import`")
-        try:
-            meta = json.loads(meta_path.read_text())
-        except json.JSONDecodeError as e:
-            raise InputError(f"{meta_path}: invalid JSON ({e})") from None
+        meta = read_json(meta_path, "scene file")
         if meta.get("format") != SCENE_FORMAT:
             raise InputError(f"{meta_path}: format is {meta.get('format')!r}, expected {SCENE_FORMAT!r}")
         if int(meta.get("version", 0)) > SCENE_VERSION:

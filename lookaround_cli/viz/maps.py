@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 
 import numpy as np
 
-from lookaround_cli.io.atomic import write_bytes_atomic
 from lookaround_cli.mapping.instances import Instances
 from lookaround_cli.mapping.voxel_map import SemanticVoxelMap
 from lookaround_cli.viz.colors import CLASS_PALETTE, class_colors, instance_colors, scalar_colors
+from lookaround_cli.viz.figure_png import save_figure_png
 from lookaround_cli.viz.ply import write_point_ply
 
 
@@ -51,16 +50,6 @@ def export_voxel_plys(vmap: SemanticVoxelMap, instances: Instances, disagreement
     return paths
 
 
-def _save_figure(fig, path: Path | str) -> Path:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-
-    FigureCanvasAgg(fig)
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110, bbox_inches="tight")
-    write_bytes_atomic(path, buf.getvalue())
-    return Path(path)
-
-
 def save_topdown_png(values: np.ndarray, origin: np.ndarray, cell: float, path: Path | str, title: str,
                      colorbar_label: str, cmap: str = "magma", trajectory_xy: np.ndarray | None = None,
                      vmax: float | None = None) -> Path:
@@ -99,7 +88,7 @@ def save_topdown_png(values: np.ndarray, origin: np.ndarray, cell: float, path: 
     ax.set_aspect("equal")
     ax.set_title(title, fontsize=10)
     fig.colorbar(im, ax=ax, label=colorbar_label, shrink=0.85)
-    return _save_figure(fig, path)
+    return save_figure_png(fig, path)
 
 
 def save_occupancy_png(explored: np.ndarray, obstacle: np.ndarray, origin: np.ndarray, cell: float, path: Path | str,
@@ -146,7 +135,7 @@ def save_occupancy_png(explored: np.ndarray, obstacle: np.ndarray, origin: np.nd
     ax.set_ylabel("world y (m)")
     ax.set_aspect("equal")
     ax.set_title(title, fontsize=10)
-    return _save_figure(fig, path)
+    return save_figure_png(fig, path)
 
 
 def class_legend(classes: tuple[str, ...] | list[str]) -> list[tuple[str, tuple[int, int, int]]]:
