@@ -11,7 +11,7 @@ over the observations (m; near 0: the same offset whatever the maps show).
 (raw logits), the cause of the collapse.
 
 Run: ``.venv/bin/python -m benchmarks.goal_spread [--policy NAME_OR_PATH ...] [--scenes shifted:100-101]``
-Writes ``benchmarks/results/goal_spread.json`` and ``.md``.
+Writes ``benchmarks/results/goal_spread.json`` and ``.md`` (``--name NAME``: ``NAME.json`` and ``.md``).
 """
 
 from __future__ import annotations
@@ -79,6 +79,7 @@ def main() -> None:
     ap.add_argument("--policy", action="append", default=None, help="learned policies (default: lookaround, untrained:0-2, raw-untrained:0-2)")
     ap.add_argument("--scenes", action="append", default=None, help="scene sets, repeatable (default: shifted:100-101)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--name", default="goal_spread", help="result file stem under benchmarks/results/ (default goal_spread)")
     args = ap.parse_args()
     torch.set_num_threads(1)
     pols = args.policy or ["lookaround", *[f"{k}:{s}" for k in ("untrained", "raw-untrained") for s in range(3)]]
@@ -92,14 +93,14 @@ def main() -> None:
     res.mkdir(parents=True, exist_ok=True)
     doc = {"benchmark": "mean-goal spread", "seed": args.seed,
            "command": "python -m benchmarks.goal_spread " + " ".join(sys.argv[1:]), "results": rows}
-    (res / "goal_spread.json").write_text(json.dumps(doc, indent=2) + "\n")
+    (res / f"{args.name}.json").write_text(json.dumps(doc, indent=2) + "\n")
     lines = ["# Mean-goal spread", "", f"Observations at the decision points of frontier episodes (seed {args.seed}); each "
              f"policy's deterministic (mean) goal. `{doc['command']}`", "",
              "| scenes | policy | goal map | observations | median distance to robot (m) | quartiles (m) | offset std x, y (m) |",
              "|---|---|---|---:|---:|---:|---:|"]
     lines += [f"| {r['scenes']} | {r['policy']} | {'standardised' if r['heat_norm'] else 'raw logits'} | {r['observations']} | {r['median_m']} | "
               f"{r['q1_m']}-{r['q3_m']} | {r['offset_std_m'][0]}, {r['offset_std_m'][1]} |" for r in rows]
-    (res / "goal_spread.md").write_text("\n".join(lines) + "\n")
+    (res / f"{args.name}.md").write_text("\n".join(lines) + "\n")
 
 
 if __name__ == "__main__":
