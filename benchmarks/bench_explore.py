@@ -23,7 +23,10 @@ PPO settings, ``--train-steps`` environment steps, updates included); ``eval``: 
 episodes (``runner.run_episode``) per goal policy (random goals, frontier, greedy-disagreement,
 untrained, the bundled Look Around), so the pickers' own cost shows.
 
-Run: ``.venv/bin/python -m benchmarks.bench_explore [--episodes 3] [--compact-episodes 2] [--modes env,train,eval]``
+``--channels-last`` adds compact rows with the detector in channels_last memory format (opt-in:
+faster convolutions, other float rounding, so other outcome digests).
+
+Run: ``.venv/bin/python -m benchmarks.bench_explore [--episodes 3] [--compact-episodes 2] [--modes env,train,eval] [--channels-last]``
 Writes ``benchmarks/results/explore.json`` and ``benchmarks/results/explore.md``.
 """
 
@@ -52,34 +55,38 @@ from lookaround_cli.policy.scenes import parse_scenes
 CHECKPOINT = ROOT / "data_samples" / "detector" / "compact_source.pt"
 
 
-def _compact_detector(min_score: float = 0.0):
+def _compact_detector(min_score: float = 0.0, channels_last: bool = False):
     from lookaround_cli.detection.class_map import ClassMap
     from lookaround_cli.detection.config import InferenceConfig, compact_config
     from lookaround_cli.detection.inference import Detector, DetectorInfo
     from lookaround_cli.detection.models import build_detector
 
     if CHECKPOINT.is_file():
-        det = Detector.from_weights(CHECKPOINT, config=InferenceConfig(batch_size=1, threads=1, device="cpu"))
+        det = Detector.from_weights(CHECKPOINT, config=InferenceConfig(batch_size=1, threads=1, device="cpu",
+                                                                       channels_last=channels_last))
         return CheckpointDetections.from_detector(det, "compact_source", min_score), "compact_source.pt"
     cfg = compact_config()
     torch.manual_seed(0)
     det = Detector(build_detector(cfg).eval(), DetectorInfo(cfg, ClassMap.from_names(cfg.class_names, cfg.class_names), "0" * 64, "random"),
-                   InferenceConfig(batch_size=1, threads=1, precision="fp32", score_thresh=0.05, device="cpu"))
+                   InferenceConfig(batch_size=1, threads=1, precision="fp32", score_thresh=0.05, device="cpu",
+                                   channels_last=channels_last))
     return CheckpointDetections.from_detector(det, "compact-random", min_score), "random weights (timing only)"
 
 
 def run_variant(scene: str, detector: str, cache: bool, episodes: int, seed: int, workload: str = "random",
-                floor: bool = False, batch: int = 1) -> dict:
+                floor: bool = False, batch: int = 1, channels_last: bool = False) -> dict:
     """One row: ``floor`` lets the checkpoint detector skip the detections the map drops
     (:func:`~lookaround_cli.policy.detectors.raise_score_floor`, the library's default since issue 24;
     without it, the detector as before: masks of every detection scoring >= 0.05); ``batch``: views per
-    detector pass (``Explorer.detect_batch``; 1 = each view when seen, as at the session's start)."""
+    detector pass (``Explorer.detect_batch``; 1 = each view when seen, as at the session's start);
+    ``channels_last``: the detector in channels_last memory format (``InferenceConfig.channels_last``,
+    opt-in: faster convolutions, other float rounding, so not the same exploration)."""
     cfg = ExplorerConfig(detector=DetectorConfig(spec="gt-noisy" if detector == "gt-noisy" else "checkpoint", cache=cache))
     sensor = SensorConfig(seed=seed, color=detector != "gt-noisy")
     env = ExploreEnv(parse_scenes([scene]), cfg, sensor, scene_cache_dir=str(ROOT / "benchmarks" / "_work" / "explore" / "scenes"))
     weights = "stand-in"
     if detector != "gt-noisy":
-        src, weights = _compact_detector(cfg.map_score_threshold if floor else 0.0)
+        src, weights = _compact_detector(cfg.map_score_threshold if floor else 0.0, channels_last)
         env._shared_detector = src  # reuse one loaded detector for the scene
         env.config = replace(env.config, detector=replace(env.config.detector, spec=str(CHECKPOINT)))
     rng = np.random.default_rng(seed)
@@ -106,7 +113,7 @@ def run_variant(scene: str, detector: str, cache: bool, episodes: int, seed: int
     t = env.explorer.timing.to_dict()
     cs = env.cache_stats()
     return {"workload": workload, "detector": detector, "weights": weights, "cache": cache, "score_floor": floor,
-            "detect_batch": batch,
+            "detect_batch": batch, "channels_last": channels_last,
             "outcome_sha256": outcome.hexdigest()[:16], "episodes": episodes, "steps": frames, "goals": macro,
             "wall_s": round(wall, 2), "steps_per_s": round(frames / wall, 2), "goals_per_s": round(macro / wall, 3),
             "cpu_s": round(cpu, 2), "steps_per_cpu_s": round(frames / cpu, 2), "load_average_1min": round(os.getloadavg()[0], 1),
@@ -154,6 +161,11 @@ def run_eval(scene: str, policy: str, episodes: int, seed: int) -> dict:
             "steps_per_s": round(steps / wall, 2)}
 
 
+def _batch_cell(r: dict) -> str:
+    """The batch column: views per detector pass, ``cl`` for the opt-in channels_last detector."""
+    return f"{r.get('detect_batch', 1)}{' cl' if r.get('channels_last') else ''}"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--scene", default="source:3")
@@ -163,6 +175,8 @@ def main() -> None:
     ap.add_argument("--skip-compact", action="store_true")
     ap.add_argument("--workloads", default="random,repeat", help="comma-separated: random, repeat")
     ap.add_argument("--modes", default="env,train,eval", help="comma-separated: env (the variants above), train, eval")
+    ap.add_argument("--channels-last", action="store_true",
+                    help="add compact rows with the detector in channels_last format (opt-in: different float rounding)")
     ap.add_argument("--train-steps", type=int, default=1500, help="environment steps of the training measurement")
     ap.add_argument("--eval-episodes", type=int, default=2, help="episodes per policy of the evaluation measurement")
     args = ap.parse_args()
@@ -182,8 +196,11 @@ def main() -> None:
             if det == "compact" and args.skip_compact:
                 continue
             for cache in (False, True):
-                for floor, batch in (((False, 1), (True, 1), (True, DETECT_BATCH)) if det == "compact" else ((False, 1),)):
-                    r = run_variant(args.scene, det, cache, n, args.seed, workload, floor, batch)
+                settings = [(False, 1, False), (True, 1, False), (True, DETECT_BATCH, False)] if det == "compact" else [(False, 1, False)]
+                if det == "compact" and args.channels_last:
+                    settings.append((True, DETECT_BATCH, True))
+                for floor, batch, cl in settings:
+                    r = run_variant(args.scene, det, cache, n, args.seed, workload, floor, batch, cl)
                     print(json.dumps(r), flush=True)
                     rows.append(r)
     prev = ROOT / "benchmarks" / "results" / "explore.json"
@@ -208,7 +225,10 @@ def main() -> None:
              "Score floor: the compact detector skips the masks of detections the online map drops "
              "(`raise_score_floor`, the library's default since issue 24); off = the detector as before. "
              "Batch: views per detector pass within a macro-step (`Explorer.detect_batch`, default "
-             f"{DETECT_BATCH}); 1 = each view when it is seen. Floor off and batch 1 is the session's starting commit.", "",
+             f"{DETECT_BATCH}); 1 = each view when it is seen. Floor off and batch 1 is the session's starting commit. "
+             "Batch `8 cl` (`--channels-last`, opt-in): the detector in channels_last memory format "
+             "(`InferenceConfig.channels_last`): faster convolutions with other float rounding, so another exploration "
+             "(its outcome differs).", "",
              "| workload | detector | cache | score floor | batch | episodes | steps/s | goals/s | detector runs / frames | cache hit rate | "
              "sensor s | detector s | maps s (incl. detector) | plan s | outcome |",
              "|---|---|---|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---|"]
@@ -217,7 +237,7 @@ def main() -> None:
         compact = r["detector"] != "gt-noisy"
         floor = "on" if r.get("score_floor") else "off"
         lines.append(f"| {r['workload']} | {r['detector']} ({r['weights']}) | {'on' if r['cache'] else 'off'} | {floor if compact else '-'} | "
-                     f"{r.get('detect_batch', 1) if compact else '-'} | {r['episodes']} | "
+                     f"{_batch_cell(r) if compact else '-'} | {r['episodes']} | "
                      f"{r['steps_per_s']:.1f} | {r['goals_per_s']:.2f} | {r['detector_runs']} / {r['steps'] + r['episodes']} | "
                      f"{r['cache_hit_rate']:.2f} | {ts['sensor_s']:.1f} | {ts['detect_s']:.1f} | {ts['maps_s']:.1f} | {ts['plan_s']:.1f} | "
                      f"`{r.get('outcome_sha256', '')}` |")
@@ -235,7 +255,7 @@ def main() -> None:
                   "CPU ms per step: start, this | detector s ratio | same outcome |",
                   "|---|---|---|---:|---:|---:|---:|---:|---:|---|"]
         lines += [f"| {a['workload']} | {'on' if a['cache'] else 'off'} | {'on' if b.get('score_floor') else 'off'} | "
-                  f"{b.get('detect_batch', 1)} | {b['steps_per_s'] / a['steps_per_s']:.2f} | "
+                  f"{_batch_cell(b)} | {b['steps_per_s'] / a['steps_per_s']:.2f} | "
                   f"{a['steps_per_cpu_s']:.1f}, {b['steps_per_cpu_s']:.1f} | **{b['steps_per_cpu_s'] / a['steps_per_cpu_s']:.2f}** | "
                   f"{1000 / a['steps_per_cpu_s']:.1f}, {1000 / b['steps_per_cpu_s']:.1f} | "
                   f"{a['time_split_s']['detect_s'] / max(b['time_split_s']['detect_s'], 1e-9):.2f} | "

@@ -5,10 +5,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from scipy import ndimage
 
 from lookaround_cli.core.robot import AgentState
 from lookaround_cli.geometry.camera import Intrinsics
-from lookaround_cli.mapping.occupancy import OccupancyConfig, OccupancyGrid
+from lookaround_cli.mapping.occupancy import OccupancyConfig, OccupancyGrid, near_cells
 from lookaround_cli.sim.agent import base_pose, camera_mount
 from lookaround_cli.sim.generator import generate_apartment
 from lookaround_cli.sim.simulator import SimConfig, Simulator
@@ -95,3 +96,22 @@ def test_map_from_simulated_depth_agrees_with_ground_truth():
     ok = (iy >= 0) & (iy < nav.shape[0]) & (ix >= 0) & (ix < nav.shape[1])
     free_ok = ndimage.binary_dilation(nav.traversable, iterations=3)[iy[ok], ix[ok]]
     assert free_ok.mean() > 0.92
+
+
+def test_near_cells_is_the_distance_transform_threshold():
+    """The dilation gives exactly the cells of ``edt(~mask) * cell <= r`` (the planner's inflation),
+    radii on and beside cell-distance boundaries, windows cut from a larger array, empty masks."""
+    rng = np.random.default_rng(3)
+    for t in range(400):
+        h, w = (int(v) for v in rng.integers(1, 90, 2))
+        mask = rng.random((h, w + 7)) < float(rng.choice([0.002, 0.02, 0.2]))
+        mask = mask[:, 3:3 + w] if t % 2 else mask[:, :w]  # non-contiguous windows too
+        cell = float(rng.choice([0.05, 0.1, 0.025]))
+        r = float(rng.choice([0.0, cell, 5 * cell, 0.26, 0.25 + 1e-9, np.sqrt(2) * 4 * cell]))
+        ref = ndimage.distance_transform_edt(~mask) * cell <= r if mask.any() else np.zeros(mask.shape, bool)
+        got = near_cells(mask, r, cell)
+        assert got.dtype == bool and got.shape == mask.shape
+        assert np.array_equal(got, ref), (t, h, w, cell, r)
+    one = np.zeros((11, 11), bool)
+    one[5, 5] = True
+    assert near_cells(one, 0.1, 0.05).sum() == 13  # the 13 cells within 2 cells of the centre

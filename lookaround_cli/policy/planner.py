@@ -20,7 +20,7 @@ import skfmm
 from scipy import ndimage
 
 from lookaround_cli.core.robot import Action, wrap_angle
-from lookaround_cli.mapping.occupancy import OccupancyGrid
+from lookaround_cli.mapping.occupancy import OccupancyGrid, near_cells
 
 
 @dataclass
@@ -86,8 +86,7 @@ class _Field:
 
 def traversable(grid: OccupancyGrid, radius_m: float, unknown_is_free: bool = True) -> np.ndarray:
     """(H, W) bool cells a robot centre of ``radius_m`` may occupy on ``grid``."""
-    obs = grid.obstacle
-    ok = ndimage.distance_transform_edt(~obs) * grid.cell_m > radius_m if obs.any() else np.ones(obs.shape, bool)
+    ok = ~near_cells(grid.obstacle, radius_m, grid.cell_m)
     if not unknown_is_free:
         ok &= grid.explored
     return ok
@@ -167,11 +166,7 @@ class Planner:
         r = cfg.agent_radius_m + cfg.inflation_margin_m
         k = int(math.ceil(r / grid.cell_m)) + 1
         py0, py1, px0, px1 = max(y0 - k, 0), min(y1 + k, h), max(x0 - k, 0), min(x1 + k, w)
-        obs = grid.obstacle[py0:py1, px0:px1]
-        if obs.any():
-            far = ndimage.distance_transform_edt(~obs) * grid.cell_m > r
-        else:
-            far = np.ones(obs.shape, bool)
+        far = ~near_cells(grid.obstacle[py0:py1, px0:px1], r, grid.cell_m)
         if not cfg.unknown_is_free:
             far &= grid.explored[py0:py1, px0:px1]
         iy, ix = grid.disc_cells(np.asarray(robot_xy, float), r)
