@@ -11,8 +11,9 @@ import pytest
 
 from lookaround_cli.errors import InputError
 from lookaround_cli.labeling import LabelConfig, run_label
-from lookaround_cli.labeling.methods import DetectionMethod, FinetuneLosses, MapMethod, get_method, method_names
+from lookaround_cli.labeling.methods import DetectionLabelMethod, DetectionMethod, FinetuneLosses, MapLabelMethod, MapMethod, get_method, method_names
 from lookaround_cli.labeling.methods import register, unregister
+
 from lookaround_cli.labeling.synthetic import write_box_dataset
 
 NOART = LabelConfig(artefacts=False)
@@ -70,6 +71,27 @@ def test_registry_refuses_a_taken_name_and_keeps_the_bundled(toys) -> None:
     with pytest.raises(ValueError, match="bundled"):
         unregister("seal")
     assert method_names()[-2:] == ("all-background", "seal-triplet")
+
+
+def test_registry_refuses_a_method_without_its_kinds_hook() -> None:
+    class MapWithoutProjection(DetectionMethod):  # says it builds the map but can only annotate detections
+        name = "map-without-projection"
+        help = "broken"
+        uses_map = True
+
+    class DetectionsWithoutHook(MapMethod):  # says it needs no map but can only annotate projections
+        name = "detections-without-hook"
+        help = "broken"
+        uses_map = False
+
+    with pytest.raises(ValueError, match="'map-without-projection' \\(uses_map=True\\) has no annotate_projection"):
+        register(MapWithoutProjection())
+    with pytest.raises(ValueError, match="'detections-without-hook' \\(uses_map=False\\) has no annotate_detections"):
+        register(DetectionsWithoutHook())
+    assert "map-without-projection" not in method_names() and "detections-without-hook" not in method_names()
+    rec, seal, st = (get_method(n) for n in ("reconciliation", "seal", "self-training"))
+    assert isinstance(rec, MapLabelMethod) and isinstance(seal, MapLabelMethod) and isinstance(st, DetectionLabelMethod)
+    assert not isinstance(st, MapLabelMethod) and not isinstance(rec, DetectionLabelMethod)
 
 
 def test_a_registered_detection_method_runs_end_to_end(box_ds: Path, tmp_path: Path, toys) -> None:

@@ -51,7 +51,7 @@ from lookaround_cli.labeling.artefacts import (label_samples, map_artefacts, occ
                                                sample_pictures)
 from lookaround_cli.labeling.config import LabelConfig
 from lookaround_cli.labeling.consolidate import CoDetections, codetection_groups, merge_instances
-from lookaround_cli.labeling.methods.base import LabelMethod
+from lookaround_cli.labeling.methods.base import DetectionLabelMethod, LabelMethod, MapLabelMethod
 from lookaround_cli.labeling.projection import FrameProjection, RenderSet, project_frame
 from lookaround_cli.labeling.summary import LabelSummary
 from lookaround_cli.labeling.support import ViewSupport
@@ -451,6 +451,16 @@ def _open_detections(ds: Dataset, detections: str | DetectionSource, cfg: LabelC
     return source, gt, override(cfg, {"classes": list(classes)})
 
 
+def _map_kind(method: LabelMethod) -> MapLabelMethod:
+    assert isinstance(method, MapLabelMethod), method.name  # the registry admits no map method without the hook
+    return method
+
+
+def _detection_kind(method: LabelMethod) -> DetectionLabelMethod:
+    assert isinstance(method, DetectionLabelMethod), method.name
+    return method
+
+
 def _detection_group(run: _Run, g: MapGroup) -> None:
     """A method without map: each frame annotated from its own detections."""
     ds, method = run.ds, run.method
@@ -459,7 +469,7 @@ def _detection_group(run: _Run, g: MapGroup) -> None:
             dets = run.source.get(i)
         run.take_detections(i, dets)
         with run.timer.time("annotate_s"):
-            anns = method.annotate_detections(dets, run.threshold, i + 1, len(run.annotations) + 1, run.next_instance)
+            anns = _detection_kind(method).annotate_detections(dets, run.threshold, i + 1, len(run.annotations) + 1, run.next_instance)
         run.next_instance += len(anns)
         run.add_labels(i, anns)
         if run.recorder is not None:
@@ -593,7 +603,7 @@ def _label_frames(run: _Run, st: _GroupState) -> None:
             if depth is None and occ is not None:
                 depth = ds.load_depth(i)
         with timer.time("annotate_s"):
-            anns = method.annotate_projection(proj, inst, ids, i + 1, len(run.annotations) + 1)
+            anns = _map_kind(method).annotate_projection(proj, inst, ids, i + 1, len(run.annotations) + 1)
             if cfg.min_label_score is not None and anns:
                 anns = _demote_unsure(anns, cfg.min_label_score, i, run.low_boxes, len(run.annotations) + 1)
         run.add_labels(i, anns)

@@ -15,7 +15,7 @@ attributes; see ``docs/label.md`` "Adding a labelling method".
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 if TYPE_CHECKING:  # runtime imports stay lazy: the CLI imports the registry for its help text
     from lookaround_cli.core.detections import FrameDetections
@@ -39,17 +39,21 @@ class FinetuneLosses:
     triplet: bool = False
 
 
+@runtime_checkable
 class LabelMethod(Protocol):
     """A pseudo-labelling method, as :func:`~lookaround_cli.labeling.pipeline.run_label` uses it.
 
     Implemented by the classes of :mod:`lookaround_cli.labeling.methods` (one file each) and
-    listed in :mod:`lookaround_cli.labeling.methods.registry`.
+    listed in :mod:`lookaround_cli.labeling.methods.registry`. A method of either kind also has
+    that kind's annotation hook: a map method (``uses_map``) is a :class:`MapLabelMethod`, any
+    other a :class:`DetectionLabelMethod` (the registry refuses a method without its hook).
 
     Attributes:
         name: the ``LabelConfig.method`` / ``--method`` value.
         help: one line for the CLI help and the docs.
-        uses_map: whether the method builds the voxel map (then :meth:`annotate_projection` is
-            called for every frame), else :meth:`annotate_detections` is.
+        uses_map: whether the method builds the voxel map (then
+            :meth:`MapLabelMethod.annotate_projection` is called for every frame), else
+            :meth:`DetectionLabelMethod.annotate_detections` is.
         soft_targets: whether its ``class_probs`` are soft targets (recorded as
             ``info.soft_targets`` in the label file).
         losses: the fine-tuning losses its labels imply.
@@ -65,6 +69,11 @@ class LabelMethod(Protocol):
         """Detections scoring lower take no part in the labels (below it: ignore-region candidates)."""
         ...
 
+
+@runtime_checkable
+class MapLabelMethod(LabelMethod, Protocol):
+    """A method that builds the voxel map and labels each frame from its instances projected into it."""
+
     def annotate_projection(self, proj: FrameProjection, instances: Instances, instance_ids: Any, image_id: int,
                             first_ann_id: int) -> list[dict[str, Any]]:
         """A map method's annotations of one frame, from the map's instances projected into it.
@@ -77,6 +86,11 @@ class LabelMethod(Protocol):
             first_ann_id: id of the first annotation (then consecutive).
         """
         ...
+
+
+@runtime_checkable
+class DetectionLabelMethod(LabelMethod, Protocol):
+    """A method without map: each frame labelled from its own detections."""
 
     def annotate_detections(self, dets: FrameDetections, threshold: float, image_id: int, first_ann_id: int,
                             first_instance_id: int) -> list[dict[str, Any]]:
@@ -94,23 +108,13 @@ class LabelMethod(Protocol):
 
 
 class _MethodBase:
-    """What both kinds share: the traits' defaults and the annotation hook a kind does not use."""
+    """What both kinds share: the traits' defaults."""
 
     name: str
     help: str
     uses_map: bool = False
     soft_targets: bool = False
     losses: FinetuneLosses = FinetuneLosses()
-
-    def annotate_projection(self, proj: FrameProjection, instances: Instances, instance_ids: Any, image_id: int,
-                            first_ann_id: int) -> list[dict[str, Any]]:
-        """Not used by a method without map (it has no projections)."""
-        raise NotImplementedError(f"{self.name} builds no voxel map")
-
-    def annotate_detections(self, dets: FrameDetections, threshold: float, image_id: int, first_ann_id: int,
-                            first_instance_id: int) -> list[dict[str, Any]]:
-        """Not used by a map method (it labels from the map)."""
-        raise NotImplementedError(f"{self.name} labels from the voxel map, not from detections")
 
 
 class MapMethod(_MethodBase):
@@ -128,7 +132,7 @@ class MapMethod(_MethodBase):
 
     def annotate_projection(self, proj: FrameProjection, instances: Instances, instance_ids: Any, image_id: int,
                             first_ann_id: int) -> list[dict[str, Any]]:
-        """See :meth:`LabelMethod.annotate_projection` (:func:`~lookaround_cli.labeling.annotate.projection_annotations`)."""
+        """See :meth:`MapLabelMethod.annotate_projection` (:func:`~lookaround_cli.labeling.annotate.projection_annotations`)."""
         from lookaround_cli.labeling.annotate import projection_annotations
 
         return projection_annotations(proj, instances.classes, instances.mean_probs, instance_ids, image_id,
@@ -148,7 +152,7 @@ class DetectionMethod(_MethodBase):
 
     def annotate_detections(self, dets: FrameDetections, threshold: float, image_id: int, first_ann_id: int,
                             first_instance_id: int) -> list[dict[str, Any]]:
-        """See :meth:`LabelMethod.annotate_detections` (:func:`~lookaround_cli.labeling.annotate.detection_annotations`)."""
+        """See :meth:`DetectionLabelMethod.annotate_detections` (:func:`~lookaround_cli.labeling.annotate.detection_annotations`)."""
         from lookaround_cli.labeling.annotate import detection_annotations
 
         return detection_annotations(dets, threshold, image_id, first_ann_id, first_instance_id)

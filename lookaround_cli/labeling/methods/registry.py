@@ -9,7 +9,7 @@ files import nothing heavy: the CLI reads the names for its help text at start-u
 from __future__ import annotations
 
 from lookaround_cli.errors import InputError
-from lookaround_cli.labeling.methods.base import LabelMethod
+from lookaround_cli.labeling.methods.base import DetectionLabelMethod, LabelMethod, MapLabelMethod
 from lookaround_cli.labeling.methods.reconciliation import Reconciliation
 from lookaround_cli.labeling.methods.seal import Seal
 from lookaround_cli.labeling.methods.self_training import SelfTraining
@@ -42,6 +42,13 @@ def get_method(name: str) -> LabelMethod:
         raise InputError(f"method must be one of {', '.join(_METHODS)}, got {name!r}") from None
 
 
+def _check_kind(method: LabelMethod) -> None:
+    """A map method must be a :class:`MapLabelMethod`, any other a :class:`DetectionLabelMethod`."""
+    kind, hook = (MapLabelMethod, "annotate_projection") if method.uses_map else (DetectionLabelMethod, "annotate_detections")
+    if not isinstance(method, kind):
+        raise ValueError(f"labelling method {method.name!r} (uses_map={method.uses_map}) has no {hook}")
+
+
 def register(method: LabelMethod, *, replace: bool = False) -> LabelMethod:
     """Add ``method`` under ``method.name`` (for plugins and tests; bundled methods go in :data:`_BUILTIN`).
 
@@ -53,10 +60,12 @@ def register(method: LabelMethod, *, replace: bool = False) -> LabelMethod:
         ``method``.
 
     Raises:
-        ValueError: the name is taken (and not ``replace``) or empty.
+        ValueError: the name is taken (and not ``replace``) or empty, or the method lacks its kind's
+            annotation hook (``annotate_projection`` for a map method, else ``annotate_detections``).
     """
     if not method.name:
         raise ValueError("a labelling method needs a name")
+    _check_kind(method)
     if method.name in _METHODS and not replace:
         raise ValueError(f"a labelling method named {method.name!r} is already registered")
     _METHODS[method.name] = method
